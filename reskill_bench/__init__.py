@@ -1,0 +1,10 @@
+"""reskill-bench: a benchmark and ablation harness for skill-based RL in robot manipulation.
+
+Importing the package registers every task of the suite as a Gymnasium id (``reskill_bench/...-v0``).
+"""
+
+__version__ = "0.1.0"
+
+from reskill_bench.tasks import register_gym_ids as _register_gym_ids  # noqa: E402
+
+_register_gym_ids()

@@ -1,0 +1,1 @@
+"""Demonstration datasets and the skill-window view over them."""
