@@ -90,8 +90,8 @@ class FetchTaskEnv(MujocoFetchEnv):
         return spec
 
     def _initialize_simulation(self):
-        self.spec = self.build_spec()
-        self.model = self.spec.compile()
+        self.mj_spec = self.build_spec()
+        self.model = self.mj_spec.compile()
         self.data = mujoco.MjData(self.model)
         self._model_names = self._utils.MujocoModelNames(self.model)
         self.model.vis.global_.offwidth = self.width

@@ -239,8 +239,8 @@ class FetchComplexHookEnv(FetchHookEnv):
     def _rebuild(self) -> None:
         """Recompile the model for the current variant, keeping the settled robot start."""
         qpos, qvel, mocap = self.initial_qpos.copy(), self.initial_qvel.copy(), self.data.mocap_pos.copy()
-        self.spec = self.build_spec()
-        self.model = self.spec.compile()
+        self.mj_spec = self.build_spec()
+        self.model = self.mj_spec.compile()
         self.data = mujoco.MjData(self.model)
         self.model.vis.global_.offwidth = self.width
         self.model.vis.global_.offheight = self.height

@@ -1,0 +1,48 @@
+"""Env stepping speed: the harness's Fetch tasks against the stock Gymnasium-Robotics env, in one process.
+
+The two envs are stepped in interleaved rounds (A, B, A, B, ...) with the same seeded random actions, so
+background load on a shared machine hits both alike, and the ratio of medians is reported.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SpeedResult:
+    name: str
+    steps_per_s: float  # median over rounds
+    rounds: list[float]
+
+
+def steps_per_second(env: gym.Env, steps: int, rng: np.random.Generator) -> float:
+    """Env steps per second over ``steps`` random-action steps (resets included, as in training)."""
+    env.action_space.seed(int(rng.integers(2**31)))
+    actions = rng.uniform(-1.0, 1.0, size=(steps, *env.action_space.shape))
+    start = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            env.reset()
+    return steps / (time.perf_counter() - start)
+
+
+def compare(env_ids: dict[str, str], steps: int = 1000, rounds: int = 5, seed: int = 0) -> list[SpeedResult]:
+    """Median steps/s of each ``gym.make(id)`` over interleaved rounds."""
+    envs = {name: gym.make(env_id) for name, env_id in env_ids.items()}
+    for env in envs.values():
+        env.reset(seed=seed)
+        steps_per_second(env, 50, np.random.default_rng(seed))  # warm up caches and the env checker
+    samples: dict[str, list[float]] = {name: [] for name in envs}
+    for r in range(rounds):
+        for name, env in envs.items():
+            samples[name].append(steps_per_second(env, steps, np.random.default_rng(seed + r)))
+    for env in envs.values():
+        env.close()
+    return [SpeedResult(name, statistics.median(v), v) for name, v in samples.items()]

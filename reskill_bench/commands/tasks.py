@@ -1,0 +1,37 @@
+"""``reskill-bench tasks``: the registered tasks."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from reskill_bench.tasks import list_tasks
+
+EXAMPLES = """examples:
+  reskill-bench tasks
+  reskill-bench tasks --role downstream
+  reskill-bench tasks --json
+"""
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("tasks", help="list the registered tasks", epilog=EXAMPLES,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--json", action="store_true", help="print machine-readable JSON")
+    p.add_argument("--role", choices=["demonstration", "downstream", "reference"], help="only tasks of this role")
+    p.add_argument("--suite", help="only tasks of this suite")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    tasks = list_tasks(role=args.role, suite=args.suite)
+    if args.json:
+        print(json.dumps([t.as_dict() for t in tasks], indent=2))
+        return 0
+    cols = ("name", "suite", "role", "skills_from", "obs_dim", "action_dim", "horizon", "gym_id")
+    rows = [[str(t.as_dict()[c] if t.as_dict()[c] is not None else "-") for c in cols] for t in tasks]
+    widths = [max(len(c), *(len(r[i]) for r in rows)) if rows else len(c) for i, c in enumerate(cols)]
+    print("  ".join(c.ljust(w) for c, w in zip(cols, widths)))
+    for r in rows:
+        print("  ".join(v.ljust(w) for v, w in zip(r, widths)))
+    return 0

@@ -1,0 +1,423 @@
+"""Scripted demonstrators for the Fetch suite: push, pick-and-place and hook.
+
+Each demonstrator is a small state machine over the goal-env observation dict. It reads only
+
+* the first 25 numbers of ``obs["observation"]`` (the stock Gymnasium-Robotics layout: grip pos 3, object
+  pos 3, object rel pos 3, fingers 2, object euler 3, object velp 3, object velr 3, grip velp 3, finger vel 2),
+* ``obs["desired_goal"]``,
+* and, for ``hook``, the hook block that follows (numbers 25..40: position, position relative to the
+  gripper, euler angles, linear and angular velocity),
+
+so the same controllers run unchanged on every task that keeps that layout: the demonstration tasks they
+collect data on and the downstream tasks where they serve as the evaluation-only ``scripted`` baseline.
+
+Exploration noise is temporally smooth (:class:`SmoothNoise`, multi-octave value noise, like the Perlin
+noise of the original ReSkill collection) and is added to the xyz part of the action. The controllers are
+closed-loop, so noise bends the path without breaking the task; phases where a few millimetres matter
+(closing on an object) scale the noise down. ``noise=0`` gives the noise-free controller.
+
+Usage::
+
+    demo = get_demonstrator("push", noise=0.5)
+    demo.reset(np.random.default_rng(0))
+    obs, _ = env.reset(seed=0)
+    while True:
+        obs, reward, terminated, truncated, info = env.step(demo.act(obs))
+        if (info["is_success"] and demo.in_final_phase) or terminated or truncated:
+            break
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from reskill_bench.errors import unknown_name
+
+__all__ = [
+    "Demonstrator", "SmoothNoise", "PushDemonstrator", "PickAndPlaceDemonstrator", "HookDemonstrator",
+    "DEMONSTRATORS", "get_demonstrator", "list_demonstrators",
+]
+
+#: default exploration amplitude, in action units (1 = 5 cm of mocap displacement): the original's x 0.5
+DEFAULT_NOISE = 0.5
+
+# Indices into the stock 25-d observation.
+GRIP = slice(0, 3)
+OBJ = slice(3, 6)
+FINGERS = slice(9, 11)
+# The hook block appended after it (40-d hook observations).
+HOOK_POS = slice(25, 28)
+HOOK_EULER = slice(31, 34)
+
+OPEN, CLOSE = 1.0, -1.0
+
+
+@runtime_checkable
+class Demonstrator(Protocol):
+    """A scripted controller: ``reset(rng)`` at the start of an episode, then ``act(obs)`` every step.
+
+    ``phase`` names the current state of the machine; ``in_final_phase`` is true once the controller is in
+    the phase that finishes the task (collection ends an episode when the task succeeds in that phase).
+    """
+
+    name: str
+    noise: float
+
+    def reset(self, rng: np.random.Generator) -> None: ...
+
+    def act(self, obs: dict) -> np.ndarray: ...
+
+    @property
+    def phase(self) -> str: ...
+
+    @property
+    def in_final_phase(self) -> bool: ...
+
+
+class SmoothNoise:
+    """Temporally correlated noise in ``dims`` dimensions, bounded by ``amplitude``.
+
+    Multi-octave 1-D value noise per dimension: octave k places uniform random values in [-1, 1] every
+    ``period / 2**k`` steps and interpolates them with a smoothstep, weighted by ``persistence**k``; the sum
+    is divided by the total weight, so ``|noise| <= amplitude``. Consecutive steps are strongly correlated
+    (the base period is many steps long), unlike white noise, so a noisy demonstration is a different
+    smooth path rather than a jittery copy of the noise-free one.
+    """
+
+    def __init__(self, amplitude: float = DEFAULT_NOISE, dims: int = 3, octaves: int = 3, period: float = 25.0,
+                 persistence: float = 0.5, max_steps: int = 1024):
+        self.amplitude = float(amplitude)
+        self.dims, self.octaves, self.period, self.persistence = dims, octaves, float(period), persistence
+        self.max_steps = max_steps
+        self._table = np.zeros((max_steps, dims))
+        self._t = 0
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Draw a fresh noise path (all of it, up front, so it depends only on ``rng``)."""
+        self._t = 0
+        if self.amplitude == 0.0:
+            self._table[:] = 0.0
+            return
+        t = np.arange(self.max_steps, dtype=np.float64)
+        total = np.zeros((self.max_steps, self.dims))
+        weight = 0.0
+        for k in range(self.octaves):
+            period = self.period / 2 ** k
+            x = t / period
+            i0 = np.floor(x).astype(int)
+            knots = rng.uniform(-1.0, 1.0, size=(int(i0[-1]) + 2, self.dims))
+            f = x - i0
+            s = (f * f * (3.0 - 2.0 * f))[:, None]  # smoothstep: continuous slope at the knots
+            w = self.persistence ** k
+            total += w * ((1.0 - s) * knots[i0] + s * knots[i0 + 1])
+            weight += w
+        self._table = self.amplitude * total / weight
+
+    def __call__(self) -> np.ndarray:
+        """The next value of the path."""
+        v = self._table[min(self._t, self.max_steps - 1)]
+        self._t += 1
+        return v
+
+
+class _ScriptedBase:
+    """Shared machinery: the phase, the noise path, and the action assembly."""
+
+    name = "base"
+    final_phases: tuple[str, ...] = ()
+    first_phase = "start"
+    #: proportional gain from a position error (m) to an action (1 = 5 cm): 10 closes ~half the gap a step
+    gain = 10.0
+    max_speed = 1.0
+
+    def __init__(self, noise: float = DEFAULT_NOISE, noise_period: float = 25.0):
+        self.noise = float(noise)
+        self._noise = SmoothNoise(self.noise, period=noise_period)
+        self._phase = self.first_phase
+        self._steps_in_phase = 0
+        self.t = 0
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self._noise.reset(rng)
+        self._phase = self.first_phase
+        self._steps_in_phase = 0
+        self.t = 0
+        self._reset_state()
+
+    def _reset_state(self) -> None:
+        """Controller-specific per-episode state."""
+
+    @property
+    def phase(self) -> str:
+        return self._phase
+
+    @property
+    def in_final_phase(self) -> bool:
+        return self._phase in self.final_phases
+
+    def _go(self, phase: str) -> None:
+        if phase != self._phase:
+            self._phase, self._steps_in_phase = phase, 0
+
+    def _move(self, grip: np.ndarray, target: np.ndarray, speed: float | None = None) -> np.ndarray:
+        """xyz action moving the gripper towards ``target`` (a P-controller with a speed cap)."""
+        v = self.gain * (np.asarray(target) - grip)
+        cap = self.max_speed if speed is None else speed
+        n = np.max(np.abs(v))
+        return v * (cap / n) if n > cap else v
+
+    def act(self, obs: dict) -> np.ndarray:
+        o = np.asarray(obs["observation"], dtype=np.float64)
+        goal = np.asarray(obs["desired_goal"], dtype=np.float64)
+        xyz, grip_cmd, noise_gain = self._control(o, goal)
+        noise = self._noise() * noise_gain
+        self.t += 1
+        self._steps_in_phase += 1
+        action = np.empty(4, dtype=np.float32)
+        action[:3] = np.clip(xyz + noise, -1.0, 1.0)
+        action[3] = grip_cmd
+        return action
+
+    def _control(self, o: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, float, float]:
+        """(xyz action before noise, gripper command, noise gain) for this step; may change the phase."""
+        raise NotImplementedError
+
+
+class PushDemonstrator(_ScriptedBase):
+    """Push the block along the table to the goal with closed fingers.
+
+    Phases: ``approach`` (above the point behind the block, on the far side from the goal), ``descend``
+    (down to block height there), ``push`` (drive through the block towards the goal, steering so the
+    block stays on the gripper-goal line). If the block slips off the gripper's line it goes back to
+    ``approach``. Works with the fingers held closed (slippery push) since it never opens them.
+    """
+
+    name = "push"
+    first_phase = "approach"
+    final_phases = ("push",)
+    #: gripper-to-block-centre distance behind the block when pushing (half block + finger)
+    contact = 0.045
+    hover = 0.06
+
+    def _control(self, o, goal):
+        grip, block = o[GRIP], o[OBJ]
+        to_goal = goal[:2] - block[:2]
+        dist = float(np.linalg.norm(to_goal))
+        u = to_goal / dist if dist > 1e-6 else np.array([1.0, 0.0])
+        behind = np.r_[block[:2] - u * (self.contact + 0.02), block[2]]
+        lateral = float(abs(np.cross(u, grip[:2] - block[:2])))
+        along = float(np.dot(grip[:2] - block[:2], u))  # negative when behind the block
+
+        if self._phase == "approach":
+            above = behind + [0.0, 0.0, self.hover]
+            # Only rise when the gripper could hit the block on the way (it is near the block's footprint).
+            if np.linalg.norm(grip[:2] - block[:2]) < 0.06 and grip[2] < block[2] + 0.04:
+                return np.array([0.0, 0.0, 1.0]), CLOSE, 0.3
+            target = above if np.linalg.norm(grip[:2] - behind[:2]) > 0.03 else behind
+            if np.linalg.norm(grip[:2] - behind[:2]) < 0.02:
+                self._go("descend")
+            return self._move(grip, target), CLOSE, 1.0
+        if self._phase == "descend":
+            if grip[2] - block[2] < 0.015:
+                self._go("push")
+            elif np.linalg.norm(grip[:2] - behind[:2]) > 0.04:
+                self._go("approach")
+            return self._move(grip, behind), CLOSE, 0.3
+        # push: aim at the point just behind the block, pushed forwards along u; steer laterally.
+        if lateral > 0.03 or along > -0.01:
+            self._go("approach")
+            return np.array([0.0, 0.0, 0.5]), CLOSE, 0.3
+        speed = min(0.6, 0.2 + 6.0 * dist)
+        target = np.r_[block[:2] - u * self.contact + u * 0.05, block[2]]
+        return self._move(grip, target, speed), CLOSE, 0.4
+
+
+class PickAndPlaceDemonstrator(_ScriptedBase):
+    """Grasp the block, carry it above the goal at a safe height, lower it and let go.
+
+    Phases: ``approach`` (above the block, fingers open), ``descend``, ``grasp`` (close), ``lift``,
+    ``carry`` (to above the goal), ``lower`` (to the goal), ``release`` (open, back off upwards). A block
+    lost on the way sends it back to ``approach``. The carry height clears tray walls and stacked blocks,
+    so the same controller serves table cleanup and pyramid stacking.
+    """
+
+    name = "pick-and-place"
+    first_phase = "approach"
+    final_phases = ("lower", "release")
+    hover = 0.06
+    carry_clearance = 0.08
+
+    def _reset_state(self) -> None:
+        self._lost = 0
+
+    def _control(self, o, goal):
+        grip, block, fingers = o[GRIP], o[OBJ], o[FINGERS]
+        rel = block - grip
+        width = float(fingers.sum())
+        held = np.linalg.norm(rel) < 0.03 and 0.02 < width < 0.07
+        p = self._phase
+        if p in ("lift", "carry", "lower") and not held:
+            self._lost += 1
+            if self._lost > 2:  # dropped it: start over
+                self._go("approach")
+                p = self._phase
+        else:
+            self._lost = 0
+
+        if p == "approach":
+            above = block + [0.0, 0.0, self.hover]
+            if np.linalg.norm(grip[:2] - block[:2]) < 0.015:
+                self._go("descend")
+            # Stay high while travelling so the open fingers never sweep the block away.
+            target = above if grip[2] > block[2] + 0.03 or np.linalg.norm(grip[:2] - block[:2]) > 0.04 else grip
+            return self._move(grip, target), OPEN, 1.0
+        if p == "descend":
+            target = block.copy()
+            if np.linalg.norm(rel[:2]) > 0.03:
+                self._go("approach")
+            if abs(rel[2]) < 0.008 or (self._steps_in_phase > 8 and abs(rel[2]) < 0.02):
+                self._go("grasp")
+            return self._move(grip, target), OPEN, 0.15
+        if p == "grasp":
+            if self._steps_in_phase >= 3:
+                self._go("lift")
+            return self._move(grip, block), CLOSE, 0.0
+        carry_z = max(goal[2], block[2]) + self.carry_clearance
+        if p == "lift":
+            if grip[2] > block[2] + 0.02 or grip[2] > carry_z - 0.02:
+                self._go("carry")
+            return np.array([0.0, 0.0, 1.0]) * 0.8, CLOSE, 0.2
+        if p == "carry":
+            # Carry high only when the goal is far: near the goal, go straight there.
+            far = np.linalg.norm(goal[:2] - block[:2]) > 0.04
+            target = np.r_[goal[:2] - rel[:2], carry_z - rel[2]] if far else goal - rel
+            if not far:
+                self._go("lower")
+            return self._move(grip, target), CLOSE, 1.0
+        if p == "lower":
+            target = goal - rel
+            if np.linalg.norm(block - goal) < 0.01:
+                self._go("release")
+            if np.linalg.norm(goal[:2] - block[:2]) > 0.06:
+                self._go("carry")
+            return self._move(grip, target, 0.6), CLOSE, 0.3
+        # release: open, then back off upwards once the fingers have let go
+        up = self._steps_in_phase > 2
+        return np.array([0.0, 0.0, 0.5 if up else 0.0]), OPEN, 0.0
+
+
+class HookDemonstrator(_ScriptedBase):
+    """Grasp the L-shaped hook, lift it over the block, put its head behind the block and sweep the
+    block back to the goal.
+
+    Reads the hook block of a 40-d observation (numbers 25..40; the shaft centre and its euler angles).
+    The hook's head points +y at the shaft's +x end, so the block is swept by the head's inner face while
+    the shaft, on the block's -y side, can also nudge it +y towards the goal.
+
+    Phases: ``approach`` (above the grasp point on the shaft, fingers open), ``descend``, ``grasp``,
+    ``lift``, ``reach`` (hook head past the block, shaft beside it), ``lower``, ``sweep`` (pull back
+    along -x, steering y), then holding still in ``sweep`` once the block is there.
+    """
+
+    name = "hook"
+    first_phase = "approach"
+    final_phases = ("sweep",)
+    #: grasp point on the shaft, measured from the shaft centre towards the robot (-x)
+    grasp_offset = 0.12
+    #: shaft centre relative to the block when the head is set behind it
+    reach_offset = np.array([-0.135, -0.058])
+    lift_height = 0.10  # hook centre above the table while travelling over the block
+    #: how far (m) from the goal the sweep drives the block, along x
+    head_to_block = 0.04
+
+    def _reset_state(self) -> None:
+        self._grip_to_hook = None
+        self._shaft_y = None
+
+    def _grasp_point(self, hook, yaw):
+        axis = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+        return hook - axis * self.grasp_offset
+
+    def _control(self, o, goal):
+        if o.shape[0] < 34:
+            raise ValueError("the hook demonstrator needs the 40-d hook observation (hook pose at 25..34)")
+        grip, block, fingers = o[GRIP], o[OBJ], o[FINGERS]
+        hook, yaw = o[HOOK_POS], float(o[HOOK_EULER][2])
+        table_z = hook[2] if self._grip_to_hook is None and self._phase == "approach" else None
+        p = self._phase
+        if p == "approach":
+            gp = self._grasp_point(hook, yaw)
+            self._hook_rest_z = hook[2] if table_z is None else table_z
+            above = gp + [0.0, 0.0, 0.06]
+            if np.linalg.norm(grip[:2] - gp[:2]) < 0.012:
+                self._go("descend")
+            return self._move(grip, above), OPEN, 1.0
+        if p == "descend":
+            gp = self._grasp_point(hook, yaw)
+            if np.linalg.norm(grip[:2] - gp[:2]) > 0.03:
+                self._go("approach")
+            if grip[2] - gp[2] < 0.006 or (self._steps_in_phase > 10 and grip[2] - gp[2] < 0.015):
+                self._go("grasp")
+            return self._move(grip, gp), OPEN, 0.1
+        if p == "grasp":
+            if self._steps_in_phase >= 4:
+                self._grip_to_hook = hook - grip
+                self._go("lift")
+            return np.zeros(3), CLOSE, 0.0
+        offset = hook - grip  # the hook's pose in the hand, as it actually sits now
+        held = fingers.sum() > 0.02 and np.linalg.norm(offset - self._grip_to_hook) < 0.05
+        if not held:
+            self._go("approach")
+            self._grip_to_hook = None
+            return np.array([0.0, 0.0, 0.5]), OPEN, 0.0
+        rest_z = self._hook_rest_z
+        if p == "lift":
+            if hook[2] > rest_z + self.lift_height - 0.02:
+                self._go("reach")
+            return self._move(grip, np.r_[grip[:2], rest_z + self.lift_height - offset[2]]), CLOSE, 0.2
+        # The hook target: head behind the block, shaft beside it on its -y side (lower if the goal is +y).
+        if self._shaft_y is None:
+            self._shaft_y = min(block[1], goal[1]) + self.reach_offset[1]
+        hook_target = np.array([block[0] + self.reach_offset[0], self._shaft_y, rest_z])
+        if p == "reach":
+            t = hook_target + [0.0, 0.0, self.lift_height]
+            err = t[:2] - hook[:2]
+            if np.linalg.norm(err) < 0.015:
+                self._go("lower")
+            return self._move(grip, t - offset), CLOSE, 0.6
+        if p == "lower":
+            if hook[2] < rest_z + 0.01:
+                self._go("sweep")
+            return self._move(grip, hook_target - offset, 0.6), CLOSE, 0.2
+        # sweep: drive the block towards the goal with the head (x) and the shaft (+y).
+        bx_err = goal[0] - block[0]
+        shaft_y = max(self._shaft_y, goal[1] + self.reach_offset[1] + 0.015)
+        target = np.array([hook[0] + np.clip(bx_err, -0.04, 0.0), shaft_y, rest_z])
+        return self._move(grip, target - offset, 0.5), CLOSE, 0.3
+
+
+DEMONSTRATORS: dict[str, Callable[..., Demonstrator]] = {
+    "push": PushDemonstrator,
+    "pick-and-place": PickAndPlaceDemonstrator,
+    "hook": HookDemonstrator,
+}
+
+
+def list_demonstrators() -> list[str]:
+    """Names of the registered scripted controllers."""
+    return list(DEMONSTRATORS)
+
+
+def get_demonstrator(name: str, noise: float = DEFAULT_NOISE, **kwargs) -> Demonstrator:
+    """A fresh demonstrator by name (``push``, ``pick-and-place``, ``hook``); ``noise=0`` is noise-free.
+
+    Unknown names raise :class:`~reskill_bench.errors.UserError` naming the close matches.
+    """
+    if name not in DEMONSTRATORS:
+        raise unknown_name("demonstrator", name, DEMONSTRATORS)
+    if noise < 0:
+        raise ValueError(f"noise amplitude must be >= 0, got {noise}")
+    return DEMONSTRATORS[name](noise=noise, **kwargs)
