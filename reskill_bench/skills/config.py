@@ -1,0 +1,159 @@
+"""Skill-model configurations: the ReSkill paper's values and the released code's values.
+
+METHODS.md gives both where they differ. ``paper`` is the default; ``released`` is selectable by name. Any
+field can be overridden from the command line with ``--set key=value``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from reskill_bench.errors import UserError, close_matches
+
+
+@dataclass(frozen=True)
+class SkillConfig:
+    """Everything that determines a trained ReSkill skill model (and so its artifact key).
+
+    Architecture: an LSTM encoder over the window's (state ++ action), then an MLP to (mean, log-std) of
+    q(z | s, a); a closed-loop decoder MLP (z ++ s_t) -> action with a tanh output; a RealNVP flow prior
+    p(z | s_0) of ``flow_layers`` affine couplings conditioned on the window's first state.
+    """
+
+    name: str = "paper"
+    # -- data
+    horizon: int = 10  # H: steps per skill
+    val_fraction: float = 0.1  # validation windows, split by episode
+    normalize_states: bool = True  # z-score the skill state (stats stored in the checkpoint)
+    # -- embedding
+    z_dim: int = 4
+    encoder_hidden: int = 128  # LSTM hidden size
+    encoder_mlp: tuple[int, ...] = (64,)  # LSTM hidden -> these -> 2 * z_dim
+    decoder_hidden: tuple[int, ...] = (128, 64)
+    decoder_activation: str = "relu"  # relu | leaky_relu
+    decoder_batchnorm: bool = False
+    # -- loss
+    beta: float = 1e-4
+    kl_reduction: str = "mean"  # mean: summed over z, averaged over the batch; sum: summed over both
+    # -- prior
+    flow_layers: int = 4
+    flow_hidden: tuple[int, ...] = (64, 64)  # hidden layers of each coupling's conditioner
+    # -- optimisation
+    batch_size: int = 128
+    lr: float = 1e-4  # Adam, encoder and decoder
+    flow_lr: float = 1e-4  # Adam, flow prior
+    epochs: int = 200
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        problems = []
+        if self.horizon < 1:
+            problems.append("horizon must be >= 1")
+        if not 0.0 < self.val_fraction < 1.0:
+            problems.append("val_fraction must lie in (0, 1)")
+        if self.z_dim < 2:
+            problems.append("z_dim must be >= 2 (a coupling layer needs two halves)")
+        if self.decoder_activation not in ("relu", "leaky_relu"):
+            problems.append("decoder_activation must be relu or leaky_relu")
+        if self.kl_reduction not in ("mean", "sum"):
+            problems.append("kl_reduction must be mean or sum")
+        if self.beta < 0:
+            problems.append("beta must be >= 0")
+        if self.flow_layers < 1:
+            problems.append("flow_layers must be >= 1")
+        for f in ("batch_size", "epochs", "encoder_hidden"):
+            if getattr(self, f) < 1:
+                problems.append(f"{f} must be >= 1")
+        for f in ("lr", "flow_lr"):
+            if getattr(self, f) <= 0:
+                problems.append(f"{f} must be > 0")
+        if any(h < 1 for h in (*self.encoder_mlp, *self.decoder_hidden, *self.flow_hidden)):
+            problems.append("hidden layer sizes must be >= 1")
+        if problems:
+            raise UserError(f"skill config {self.name!r}: " + "; ".join(problems))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON/torch-safe values (tuples become lists)."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> SkillConfig:
+        names = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - set(names))
+        if unknown:
+            raise UserError(f"unknown skill config field(s): {', '.join(unknown)}")
+        kw = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+        return cls(**kw)
+
+
+#: The ReSkill paper's text: batch 128, Adam lr 1e-4 for everything, 200 epochs, d_z 4, 128 -> 64 decoder.
+#: The paper's text does not give beta here; 1e-4 on a per-sample KL is this harness's choice.
+PAPER = SkillConfig(name="paper")
+
+#: The released code's values: a 128 -> 64 -> 32 decoder with BatchNorm and LeakyReLU, beta 1e-8 on a summed
+#: KL, and the flow trained at lr 1e-3.
+RELEASED = SkillConfig(
+    name="released",
+    decoder_hidden=(128, 64, 32),
+    decoder_activation="leaky_relu",
+    decoder_batchnorm=True,
+    beta=1e-8,
+    kl_reduction="sum",
+    flow_lr=1e-3,
+)
+
+CONFIGS: dict[str, SkillConfig] = {c.name: c for c in (PAPER, RELEASED)}
+
+
+def _parse_value(key: str, text: str, current: Any) -> Any:
+    try:
+        if isinstance(current, bool):
+            low = text.strip().lower()
+            if low in ("1", "true", "yes", "on"):
+                return True
+            if low in ("0", "false", "no", "off"):
+                return False
+            raise ValueError
+        if isinstance(current, int):
+            return int(text)
+        if isinstance(current, float):
+            return float(text)
+        if isinstance(current, tuple):
+            return tuple(int(p) for p in text.replace("x", ",").split(",") if p.strip())
+        return text
+    except ValueError:
+        kind = "a list of ints like 128,64" if isinstance(current, tuple) else type(current).__name__
+        raise UserError(f"--set {key}={text}: expected {kind}") from None
+
+
+def parse_overrides(pairs: list[str] | None) -> dict[str, str]:
+    """``["beta=1e-3", "epochs=5"]`` -> ``{"beta": "1e-3", "epochs": "5"}``; malformed pairs are UserErrors."""
+    out: dict[str, str] = {}
+    for pair in pairs or []:
+        key, sep, value = pair.partition("=")
+        if not sep or not key.strip():
+            raise UserError(f"--set {pair!r}: expected key=value")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def get_config(name: str = "paper", overrides: dict[str, str] | None = None) -> SkillConfig:
+    """A named configuration with ``key=value`` string overrides applied (types follow the fields)."""
+    if name not in CONFIGS:
+        from reskill_bench.errors import unknown_name
+
+        raise unknown_name("skill config", name, CONFIGS)
+    base = CONFIGS[name]
+    if not overrides:
+        return base
+    fields = {f.name for f in dataclasses.fields(SkillConfig)} - {"name"}
+    changes: dict[str, Any] = {}
+    for key, text in overrides.items():
+        if key not in fields:
+            hint = close_matches(key, fields)
+            extra = f"; did you mean {', '.join(repr(h) for h in hint)}?" if hint else ""
+            raise UserError(f"--set {key}: unknown skill config field{extra} (known: {', '.join(sorted(fields))})")
+        changes[key] = _parse_value(key, text, getattr(base, key))
+    return dataclasses.replace(base, **changes)
