@@ -92,7 +92,7 @@ def train_skill_model(
                 out["loss"].backward()
                 optim.step()
                 for k in sums:
-                    sums[k] += float(out[k])
+                    sums[k] += float(out[k].detach())
                 bar.update(1)
             row: dict[str, Any] = {"epoch": epoch}
             row.update({f"train_{k}": v / batches for k, v in sums.items()})
