@@ -15,7 +15,13 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-import gymnasium_robotics
+try:  # gymnasium_robotics prints a notice about its Adroit envs on import; none of them is used here
+    import farama_notifications
+
+    farama_notifications.notifications.pop("gymnasium_robotics", None)
+except ImportError:
+    pass
+import gymnasium_robotics  # noqa: E402
 
 FETCH_ASSETS = os.path.join(os.path.dirname(gymnasium_robotics.__file__), "envs", "assets", "fetch")
 

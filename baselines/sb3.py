@@ -1,0 +1,184 @@
+"""Flat baselines from Stable-Baselines3: ``ppo`` and ``sac`` on atomic actions, obs = observation ++ goal.
+
+They learn from scratch on the downstream task, the "no skills" rows of the results tables. The agent
+wraps an SB3 model behind the harness's agent interface; checkpoints hold state dicts and tensors only
+(loadable with ``torch.load(weights_only=True)``), never SB3's pickled zip. A resumed run restarts the
+current training episode (the env's mid-episode state is not checkpointed); SAC's replay buffer is kept.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.callbacks import BaseCallback
+
+from reskill_bench.methods import Method
+
+
+def flat_obs(obs: dict) -> np.ndarray:
+    return np.concatenate([obs["observation"], obs["desired_goal"]]).astype(np.float32)
+
+
+class FlatGoalObs(gym.ObservationWrapper):
+    """observation ++ desired_goal as one Box, for learners without goal-env support."""
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        n = env.observation_space["observation"].shape[0] + env.observation_space["desired_goal"].shape[0]
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n,), np.float32)
+
+    def observation(self, obs):
+        return flat_obs(obs)
+
+
+class _Progress(BaseCallback):
+    def __init__(self, fn: Callable[[int], bool] | None, start: int):
+        super().__init__()
+        self.fn, self.start = fn, start
+
+    def _on_step(self) -> bool:
+        if self.fn is None or self.n_calls % 250:
+            return True
+        return bool(self.fn(self.model.num_timesteps - self.start))
+
+
+def _rng_state() -> dict[str, Any]:
+    return {"torch": torch.get_rng_state(), "numpy": torch.from_numpy(
+        np.frombuffer(np.random.get_state()[1].tobytes(), dtype=np.uint8).copy())}
+
+
+class SB3Agent:
+    """An SB3 model behind the harness's agent interface."""
+
+    def __init__(self, model, kind: str):
+        self.model, self.kind = model, kind
+        self._stats: dict[str, float] = {}
+
+    @property
+    def env_steps(self) -> int:
+        return int(self.model.num_timesteps)
+
+    def learn(self, env_steps: int, callback: Callable[[int], bool] | None = None) -> None:
+        start = self.model.num_timesteps
+        # PPO trains in whole rollouts, so it may run past `env_steps` by up to one rollout: the runner reads
+        # `env_steps` back and reports the true count.
+        self.model.learn(env_steps, reset_num_timesteps=False, callback=_Progress(callback, start),
+                         progress_bar=False)
+        log = self.model.logger.name_to_value
+        self._stats = {k.split("/")[-1]: float(v) for k, v in log.items() if k.startswith("train/")}
+
+    def act(self, obs: dict, deterministic: bool = True) -> np.ndarray:
+        action, _ = self.model.predict(flat_obs(obs), deterministic=deterministic)
+        return action
+
+    def reset_episode(self) -> None:
+        pass
+
+    def metrics(self) -> dict[str, float]:
+        return dict(self._stats)
+
+    # -- checkpoints: tensors and plain containers only ---------------------------------------------
+    def _optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        if self.kind == "ppo":
+            return {"policy": self.model.policy.optimizer}
+        opts = {"actor": self.model.actor.optimizer, "critic": self.model.critic.optimizer}
+        if self.model.ent_coef_optimizer is not None:
+            opts["ent_coef"] = self.model.ent_coef_optimizer
+        return opts
+
+    def state_dict(self) -> dict[str, Any]:
+        state = {
+            "policy": self.model.policy.state_dict(),
+            "optimizers": {k: o.state_dict() for k, o in self._optimizers().items()},
+            "num_timesteps": self.model.num_timesteps, "n_updates": self.model._n_updates,
+            "episode_num": self.model._episode_num, "rng": _rng_state(),
+        }
+        if self.kind == "sac":
+            buf = self.model.replay_buffer
+            n = buf.buffer_size if buf.full else buf.pos
+            state["log_ent_coef"] = self.model.log_ent_coef.detach().clone() if self.model.log_ent_coef is not None else None
+            state["buffer"] = {"pos": buf.pos, "full": buf.full, **{
+                k: torch.from_numpy(np.ascontiguousarray(getattr(buf, k)[:n])) for k in
+                ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")}}
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.model.policy.load_state_dict(state["policy"])
+        for k, o in self._optimizers().items():
+            o.load_state_dict(state["optimizers"][k])
+        self.model.num_timesteps = int(state["num_timesteps"])
+        self.model._n_updates = int(state["n_updates"])
+        self.model._episode_num = int(state["episode_num"])
+        torch.set_rng_state(state["rng"]["torch"])
+        if self.kind == "sac":
+            if state["log_ent_coef"] is not None:
+                with torch.no_grad():
+                    self.model.log_ent_coef.copy_(state["log_ent_coef"])
+            buf, saved = self.model.replay_buffer, state["buffer"]
+            for k in ("observations", "next_observations", "actions", "rewards", "dones", "timeouts"):
+                arr = saved[k].numpy()
+                getattr(buf, k)[: len(arr)] = arr
+            buf.pos, buf.full = int(saved["pos"]), bool(saved["full"])
+        self.model._last_obs = None  # restart the training episode
+
+
+@dataclass
+class PPOConfig:
+    """SB3 PPO; defaults follow METHODS.md's PPO (2 x 256 ReLU, clip 0.2, gamma 0.99, lr 3e-4, minibatch 64)."""
+
+    learning_rate: float = 3e-4
+    n_steps: int = 2048
+    batch_size: int = 64
+    n_epochs: int = 10
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    net_arch: list[int] = field(default_factory=lambda: [256, 256])
+
+
+@dataclass
+class SACConfig:
+    """SB3 SAC; METHODS.md's SAC values (batch 256, gamma 0.99, tau 5e-3, lr 3e-4, 2 critics)."""
+
+    learning_rate: float = 3e-4
+    buffer_size: int = 1_000_000
+    batch_size: int = 256
+    gamma: float = 0.99
+    tau: float = 5e-3
+    learning_starts: int = 5_000
+    train_freq: int = 1
+    gradient_steps: int = 1
+    net_arch: list[int] = field(default_factory=lambda: [256, 256])
+
+
+class SB3PPO(Method):
+    name = "ppo"
+    description = "PPO from scratch on atomic actions (Stable-Baselines3), obs = observation ++ goal"
+    config_class = PPOConfig
+
+    def build_agent(self, task, config: PPOConfig, seed, artifacts, env_fn):
+        kw = asdict(config)
+        arch = kw.pop("net_arch")
+        model = PPO("MlpPolicy", FlatGoalObs(env_fn()), seed=seed, device="cpu", verbose=0,
+                    policy_kwargs={"net_arch": arch, "activation_fn": torch.nn.ReLU}, **kw)
+        return SB3Agent(model, "ppo")
+
+
+class SB3SAC(Method):
+    name = "sac"
+    description = "SAC from scratch on atomic actions (Stable-Baselines3), obs = observation ++ goal"
+    config_class = SACConfig
+
+    def build_agent(self, task, config: SACConfig, seed, artifacts, env_fn):
+        kw = asdict(config)
+        arch = kw.pop("net_arch")
+        model = SAC("MlpPolicy", FlatGoalObs(env_fn()), seed=seed, device="cpu", verbose=0,
+                    policy_kwargs={"net_arch": arch}, **kw)
+        return SB3Agent(model, "sac")

@@ -1,0 +1,78 @@
+"""``reskill-bench run``: one trial (task x method x seed) into a run directory."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from reskill_bench.errors import UserError
+
+EXAMPLES = """examples:
+  reskill-bench run --method reskill --task fetch-slippery-push --steps 5000 --artifacts small
+  reskill-bench run --method reskill --task fetch-pyramid-stack --set preset=released --seed 3
+  reskill-bench run --method reskill-no-residual --task fetch-table-cleanup --steps 200000 --eval-every 20000
+  reskill-bench run --method my_pkg.methods:MyMethod --task fetch-slippery-push   # a plugin by path
+
+Restarting a killed run with the same arguments resumes it from its last checkpoint; a completed run is
+not run again. --artifacts small builds tiny datasets and skill models so a fresh clone runs the chain in
+minutes (results from it are for checking the pipeline, not for tables).
+"""
+
+
+def parse_settings(pairs: list[str] | None) -> dict[str, Any]:
+    """``key=value`` pairs; values are parsed as YAML scalars (``3``, ``1e-4``, ``false``, ``none`` -> "none")."""
+    out: dict[str, Any] = {}
+    for pair in pairs or []:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise UserError(f"--set expects key=value, got {pair!r}")
+        try:
+            parsed = yaml.safe_load(value) if value else ""
+        except yaml.YAMLError:
+            parsed = value
+        out[key.strip()] = parsed
+    return out
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("run", help="train and evaluate one trial", epilog=EXAMPLES,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--method", required=True, help="registered method name, or package.module:Class")
+    p.add_argument("--task", required=True, help="task name (see `reskill-bench tasks`)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps", type=int, default=100_000, help="env steps of training (default 100000)")
+    p.add_argument("--eval-every", type=int, default=None, help="env steps between evaluations (default steps/10)")
+    p.add_argument("--eval-episodes", type=int, default=20)
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="method setting (repeatable)")
+    p.add_argument("--artifacts", default="default", help="artifact profile: small, default or paper")
+    p.add_argument("--out", type=Path, default=None, help="run directory (default runs/<task>/<method>/seed-<k>)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import pydantic
+
+    from reskill_bench.runner import TrialConfig, run_trial
+
+    if args.steps <= 0:
+        raise UserError("--steps must be positive")
+    eval_every = args.eval_every or max(1, args.steps // 10)
+    try:
+        trial = TrialConfig(task=args.task, method=args.method, seed=args.seed, env_steps=args.steps,
+                            eval_every=eval_every, eval_episodes=args.eval_episodes,
+                            settings=parse_settings(args.set), artifacts=args.artifacts)
+    except pydantic.ValidationError as exc:
+        err = exc.errors()[0]
+        raise UserError(f"{'.'.join(map(str, err['loc']))}: {err['msg']}") from None
+    trial.artifact_settings()
+    out = args.out or Path("runs") / args.task / args.method.replace(":", "_") / f"seed-{args.seed}"
+    summary = run_trial(trial, out, progress=not args.quiet, torch_threads=args.threads)
+    if not summary.get("skipped"):
+        print(f"{out}: {summary['status']}, final success {summary['final_success_rate']:.2f} "
+              f"after {summary['env_steps']} env steps")
+    return 0

@@ -1,0 +1,157 @@
+"""The method plugin API and registry.
+
+A *method* is what a row of a results table names: ReSkill, an ablation, a baseline. It is a subclass of
+:class:`Method` that declares
+
+- ``name`` and a one-line ``description``;
+- ``config_class``: a dataclass of its hyperparameters (``--set key=value`` overrides are validated against
+  it, unknown keys are errors), and optionally ``presets`` (named configurations such as ``paper``/``released``);
+- :meth:`Method.artifacts`: the offline prerequisites it needs (datasets, skill models, priors), built once
+  through the artifact store and shared by every trial that needs the same ones;
+- :meth:`Method.build_agent`: an :class:`~reskill_bench.agents.base.Agent` for (task, config, seed).
+
+Methods are discovered through the ``reskill_bench.methods`` entry-point group (the built-ins register the
+same way a third-party package does) or named directly as ``package.module:Class``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import pydantic
+
+from reskill_bench.errors import UserError, close_matches, unknown_name
+
+if TYPE_CHECKING:
+    import gymnasium as gym
+
+    from reskill_bench.agents.base import Agent
+    from reskill_bench.tasks import TaskSpec
+
+ENTRY_POINT_GROUP = "reskill_bench.methods"
+
+
+@dataclass(frozen=True)
+class ArtifactSpec:
+    """An offline prerequisite: its kind, everything that determines it, and how to build it.
+
+    ``build(out_dir, deps)`` writes the artifact's files into ``out_dir`` (a fresh directory the store renames
+    into place only when ``build`` returns), given the built paths of ``deps`` by name. The store key is the
+    hash of ``kind``, ``params`` and the deps' keys, so equal specs from different trials are built once.
+    """
+
+    kind: str
+    params: Mapping[str, Any]
+    build: Callable[[Path, Mapping[str, Path]], None] = field(compare=False, repr=False)
+    deps: Mapping[str, ArtifactSpec] = field(default_factory=dict)
+
+    def key_params(self) -> dict[str, Any]:
+        """What the store hashes: own params plus the identity of every dependency."""
+        return {"params": dict(self.params),
+                "deps": {name: {"kind": d.kind, **d.key_params()} for name, d in sorted(self.deps.items())}}
+
+
+@dataclass(frozen=True)
+class ArtifactSettings:
+    """Sizes of the offline artifacts a trial builds. ``small`` lets a fresh clone run the chain in minutes."""
+
+    dataset_episodes: int = 10_000
+    dataset_workers: int = 2
+    skill_epochs: int | None = None  # None: the skill config's own number of epochs
+    seed: int = 0
+
+
+ARTIFACT_PROFILES: dict[str, ArtifactSettings] = {
+    "small": ArtifactSettings(dataset_episodes=200, skill_epochs=3),
+    "default": ArtifactSettings(),
+    "paper": ArtifactSettings(dataset_episodes=40_000),
+}
+
+
+class Method:
+    """Base class of every method (see the module docstring)."""
+
+    name: ClassVar[str] = ""
+    description: ClassVar[str] = ""
+    config_class: ClassVar[type] = type(None)
+    presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {}
+    #: evaluation-only methods (``scripted``) are never trained: ``learn`` is not called
+    evaluation_only: ClassVar[bool] = False
+
+    def make_config(self, overrides: Mapping[str, Any] | None = None) -> Any:
+        """The validated config: the ``preset`` named in ``overrides`` (if any), then the other overrides."""
+        overrides = dict(overrides or {})
+        preset = overrides.pop("preset", None)
+        values: dict[str, Any] = {}
+        if preset is not None:
+            if preset not in self.presets:
+                raise unknown_name(f"preset of method {self.name}", str(preset), self.presets)
+            values.update(self.presets[preset])
+        fields = {f.name for f in dataclasses.fields(self.config_class)}
+        for key in overrides:
+            if key not in fields:
+                hint = close_matches(key, fields)
+                raise UserError(f"method {self.name} has no setting {key!r}"
+                                + (f"; did you mean {', '.join(map(repr, hint))}?" if hint else "")
+                                + f" (settings: {', '.join(sorted(fields))})")
+        values.update(overrides)
+        try:
+            return pydantic.TypeAdapter(self.config_class).validate_python(values)
+        except pydantic.ValidationError as exc:
+            err = exc.errors()[0]
+            loc = ".".join(str(p) for p in err["loc"])
+            raise UserError(f"method {self.name}: setting {loc}: {err['msg']}") from None
+
+    def artifacts(self, task: TaskSpec, config: Any, settings: ArtifactSettings) -> dict[str, ArtifactSpec]:
+        """Offline prerequisites by name (default: none)."""
+        return {}
+
+    def build_agent(self, task: TaskSpec, config: Any, seed: int, artifacts: Mapping[str, Path],
+                    env_fn: Callable[[], gym.Env]) -> Agent:
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class MethodEntry:
+    name: str
+    target: str  # "module:Class"
+    source: str  # the distribution that declared it, or "path"
+
+    def load(self) -> type[Method]:
+        return _import_method(self.target)
+
+
+def _import_method(target: str) -> type[Method]:
+    module_name, _, attr = target.partition(":")
+    try:
+        cls = getattr(importlib.import_module(module_name), attr)
+    except (ImportError, AttributeError) as exc:
+        raise UserError(f"cannot load method {target!r}: {exc}") from None
+    if not (isinstance(cls, type) and issubclass(cls, Method)):
+        raise UserError(f"{target!r} is not a reskill_bench.methods.Method subclass")
+    return cls
+
+
+def registered_methods() -> dict[str, MethodEntry]:
+    """Every method declared in the ``reskill_bench.methods`` entry-point group, by name."""
+    entries: dict[str, MethodEntry] = {}
+    for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
+        source = ep.dist.name if ep.dist is not None else "?"
+        entries.setdefault(ep.name, MethodEntry(ep.name, ep.value, source))
+    return entries
+
+
+def get_method(name: str) -> Method:
+    """A method instance by registered name, or by ``package.module:Class`` path."""
+    if ":" in name:
+        return _import_method(name)()
+    entries = registered_methods()
+    if name not in entries:
+        raise unknown_name("method", name, entries)
+    return entries[name].load()()

@@ -1,0 +1,345 @@
+"""The trial runner: one (task, method, seed) trained and evaluated into a run directory.
+
+Method-agnostic: it builds the task, resolves the method's artifacts through the store (building what is
+missing), then alternates ``agent.learn(...)`` with evaluations every ``eval_every`` env steps on a separate
+env with fixed evaluation seeds and deterministic actions. It writes the run directory of DESIGN.md::
+
+    config.json      resolved trial config and its content hash
+    metrics.csv      one row per evaluation (env_steps, wall_s, success_rate, return_mean, ...)
+    summary.json     status (complete/failed), final figures
+    provenance.json  git commit and dirty flag, package versions, host, start and end times
+    tb/              TensorBoard logs
+
+A checkpoint (agent state, step count, the metrics rows so far) is written atomically after evaluations into
+the cache, outside the run directory; a killed run restarted with the same arguments resumes from it and
+rewrites metrics.csv from the checkpoint's rows, so no evaluation row is duplicated or missing. A completed
+run invoked again does nothing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import io
+import json
+import os
+import platform
+import random
+import socket
+import subprocess
+import sys
+import time
+import traceback
+from collections.abc import Callable, Mapping
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pydantic
+import torch
+
+from reskill_bench import __version__
+from reskill_bench.errors import UserError
+from reskill_bench.io import atomic_write_bytes, atomic_write_csv, atomic_write_json, atomic_write_text, read_json
+from reskill_bench.methods import ARTIFACT_PROFILES, ArtifactSettings, ArtifactSpec, Method, get_method
+from reskill_bench.tasks import TaskSpec, get_task
+
+EVAL_SEED_BASE = 1_000_000  # evaluation episodes use seeds EVAL_SEED_BASE + i, disjoint from training seeds
+METRIC_COLUMNS = ("env_steps", "wall_s", "success_rate", "return_mean", "episode_length", "eval_episodes",
+                  "steps_per_s")
+
+
+class TrialConfig(pydantic.BaseModel):
+    """Everything that determines a trial's result (its hash names its checkpoint)."""
+
+    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
+
+    task: str
+    method: str
+    seed: int = 0
+    env_steps: int = pydantic.Field(100_000, gt=0)
+    eval_every: int = pydantic.Field(10_000, gt=0)
+    eval_episodes: int = pydantic.Field(20, gt=0)
+    #: write a checkpoint after every k-th evaluation
+    checkpoint_every: int = pydantic.Field(1, gt=0)
+    #: method settings (``--set key=value``), validated against the method's config class
+    settings: dict[str, Any] = pydantic.Field(default_factory=dict)
+    artifacts: str | ArtifactSettings = "default"
+
+    def artifact_settings(self) -> ArtifactSettings:
+        if isinstance(self.artifacts, ArtifactSettings):
+            return self.artifacts
+        if self.artifacts not in ARTIFACT_PROFILES:
+            from reskill_bench.errors import unknown_name
+
+            raise unknown_name("artifact profile", self.artifacts, ARTIFACT_PROFILES)
+        return ARTIFACT_PROFILES[self.artifacts]
+
+
+def content_hash(obj: Any) -> str:
+    """sha256 of the canonical JSON of ``obj`` (sorted keys), first 16 hex digits."""
+    blob = json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def resolve_config(trial: TrialConfig) -> tuple[TaskSpec, Method, Any, dict[str, Any]]:
+    """Validate names and settings; return the task, method, method config and the resolved config dict."""
+    task = get_task(trial.task)
+    method = get_method(trial.method)
+    config = method.make_config(trial.settings)
+    resolved = {
+        "task": task.name, "method": trial.method, "method_class": f"{type(method).__module__}:{type(method).__name__}",
+        "seed": trial.seed, "env_steps": trial.env_steps, "eval_every": trial.eval_every,
+        "eval_episodes": trial.eval_episodes, "settings": dict(trial.settings),
+        "method_config": dataclasses.asdict(config) if dataclasses.is_dataclass(config) else config,
+        "artifacts": dataclasses.asdict(trial.artifact_settings()),
+    }
+    resolved["hash"] = content_hash(resolved)
+    return task, method, config, resolved
+
+
+def default_cache_dir() -> Path:
+    """``$RESKILL_BENCH_CACHE``, else the user's cache directory (on a cluster: shared storage)."""
+    env = os.environ.get("RESKILL_BENCH_CACHE")
+    if env:
+        return Path(env)
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "reskill-bench"
+
+
+def resolve_artifacts(specs: Mapping[str, ArtifactSpec], store=None) -> dict[str, Path]:
+    """Built paths of the given artifacts (and their dependencies), building what the store lacks."""
+    if not specs:
+        return {}
+    from reskill_bench.store import ArtifactStore
+
+    store = store or ArtifactStore()
+
+    def resolve(spec: ArtifactSpec) -> Path:
+        deps = {name: resolve(d) for name, d in spec.deps.items()}
+        return store.build(spec.kind, spec.key_params(), lambda out: spec.build(Path(out), deps))
+
+    return {name: resolve(spec) for name, spec in specs.items()}
+
+
+def evaluate(agent, env, episodes: int, seed_base: int = EVAL_SEED_BASE) -> dict[str, float]:
+    """``episodes`` episodes with fixed seeds and deterministic actions; success is ``is_success`` at the last step."""
+    successes, returns, lengths = [], [], []
+    for i in range(episodes):
+        obs, _ = env.reset(seed=seed_base + i)
+        if hasattr(agent, "reset_episode"):
+            agent.reset_episode()
+        done, ret, n, info = False, 0.0, 0, {}
+        while not done:
+            obs, reward, terminated, truncated, info = env.step(agent.act(obs, deterministic=True))
+            ret += float(reward)
+            n += 1
+            done = terminated or truncated
+        successes.append(float(info.get("is_success", False)))
+        returns.append(ret)
+        lengths.append(n)
+    return {"success_rate": float(np.mean(successes)), "return_mean": float(np.mean(returns)),
+            "episode_length": float(np.mean(lengths)), "eval_episodes": episodes}
+
+
+def provenance() -> dict[str, Any]:
+    """Where and with what a run was produced."""
+    src = Path(__file__).resolve().parent.parent
+    commit, dirty = None, None
+    try:
+        commit = subprocess.run(["git", "-C", str(src), "rev-parse", "HEAD"], capture_output=True, text=True,
+                                timeout=10).stdout.strip() or None
+        if commit:
+            dirty = bool(subprocess.run(["git", "-C", str(src), "status", "--porcelain", "--untracked-files=no"],
+                                        capture_output=True, text=True, timeout=10).stdout.strip())
+    except (OSError, subprocess.SubprocessError):
+        pass
+    from importlib import metadata
+
+    versions = {}
+    for pkg in ("reskill-bench", "torch", "numpy", "mujoco", "gymnasium", "gymnasium-robotics", "stable-baselines3",
+                "ray", "zuko", "pandas"):
+        try:
+            versions[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            pass
+    return {"git_commit": commit, "git_dirty": dirty, "versions": versions, "python": sys.version.split()[0],
+            "host": socket.gethostname(), "platform": platform.platform(), "torch_threads": torch.get_num_threads()}
+
+
+def _now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+class RunDir:
+    """The files of one run directory."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self.config = self.path / "config.json"
+        self.metrics = self.path / "metrics.csv"
+        self.summary = self.path / "summary.json"
+        self.provenance = self.path / "provenance.json"
+        self.error = self.path / "error.txt"
+
+    def status(self) -> str | None:
+        if not self.summary.exists():
+            return None
+        try:
+            return read_json(self.summary).get("status")
+        except (OSError, ValueError):
+            return None
+
+
+def checkpoint_path(resolved: Mapping[str, Any], out_dir: Path, cache_dir: Path | None = None) -> Path:
+    """Checkpoints live in the cache, named by the config hash and the run directory they belong to."""
+    key = content_hash({"config": resolved["hash"], "out": str(Path(out_dir).resolve())})
+    return (cache_dir or default_cache_dir()) / "checkpoints" / key / "checkpoint.pt"
+
+
+def load_checkpoint(path: Path) -> dict[str, Any]:
+    """A checkpoint's contents; a corrupt file is a UserError naming it (the file is left in place)."""
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001  (torch raises many types for torn or foreign files)
+        raise UserError(f"checkpoint {path} is corrupt or not a reskill-bench checkpoint "
+                        f"({type(exc).__name__}: {str(exc).splitlines()[0][:120]}); move it away to start over") from None
+
+
+def run_trial(trial: TrialConfig, out_dir: str | os.PathLike, *, store=None, cache_dir: Path | None = None,
+              progress: bool = True, torch_threads: int | None = 1,
+              on_eval: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Train and evaluate one trial into ``out_dir``; returns its summary.
+
+    Resumes from the trial's checkpoint if there is one; a trial already complete with the same config is
+    not run again. ``out_dir`` holding a different config is a UserError (nothing is overwritten).
+    """
+    if torch_threads:
+        torch.set_num_threads(torch_threads)
+    task, method, config, resolved = resolve_config(trial)
+    run = RunDir(Path(out_dir))
+    if run.config.exists():
+        try:
+            old = read_json(run.config)
+        except (OSError, ValueError):
+            raise UserError(f"{run.config} is unreadable; move the run directory away to start over") from None
+        if old.get("hash") != resolved["hash"]:
+            raise UserError(f"{run.path} holds a run of another config (hash {old.get('hash')}, this one "
+                            f"{resolved['hash']}); choose another --out")
+        if run.status() == "complete":
+            summary = read_json(run.summary)
+            summary["skipped"] = True
+            if progress:
+                print(f"{run.path}: already complete ({summary.get('final_success_rate')}); nothing to do")
+            return summary
+    run.path.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(run.config, resolved)
+
+    started = _now()
+    prov = provenance()
+    prov["started"] = started
+    atomic_write_json(run.provenance, prov)
+    try:
+        summary = _train(trial, task, method, config, resolved, run, store, cache_dir, progress, on_eval)
+    except (UserError, KeyboardInterrupt):
+        raise
+    except Exception as exc:
+        atomic_write_text(run.error, traceback.format_exc())
+        summary = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "config_hash": resolved["hash"]}
+        atomic_write_json(run.summary, summary)
+        raise
+    prov["ended"] = _now()
+    atomic_write_json(run.provenance, prov)
+    return summary
+
+
+def _train(trial, task, method, config, resolved, run: RunDir, store, cache_dir, progress, on_eval):
+    from tqdm import tqdm
+
+    artifacts = resolve_artifacts(method.artifacts(task, config, trial.artifact_settings()), store)
+    seed_everything(trial.seed)
+    agent = method.build_agent(task, config, trial.seed, artifacts, lambda: task.make())
+    eval_env = task.make()
+
+    ckpt_file = checkpoint_path(resolved, run.path, cache_dir)
+    rows: list[dict[str, Any]] = []
+    steps, wall = 0, 0.0
+    if ckpt_file.exists():
+        ckpt = load_checkpoint(ckpt_file)
+        if ckpt.get("config_hash") != resolved["hash"]:
+            raise UserError(f"checkpoint {ckpt_file} belongs to another config; move it away to start over")
+        agent.load_state_dict(ckpt["agent"])
+        steps, wall, rows = int(ckpt["env_steps"]), float(ckpt["wall_s"]), list(ckpt["rows"])
+        atomic_write_csv(run.metrics, rows, METRIC_COLUMNS)  # drop rows written after the checkpoint
+        print(f"{run.path}: resuming at {steps} env steps from {ckpt_file}", file=sys.stderr)
+
+    from torch.utils.tensorboard import SummaryWriter
+
+    writer = SummaryWriter(str(run.path / "tb"), purge_step=steps if steps else None)
+
+    def record(row: dict[str, Any]) -> None:
+        rows.append(row)
+        atomic_write_csv(run.metrics, rows, METRIC_COLUMNS)
+        for k, v in row.items():
+            if k != "env_steps" and isinstance(v, (int, float)):
+                writer.add_scalar(k, v, row["env_steps"])
+        if on_eval:
+            on_eval(row)
+
+    def save_checkpoint() -> None:
+        buf = io.BytesIO()
+        torch.save({"config_hash": resolved["hash"], "env_steps": steps, "wall_s": wall, "rows": rows,
+                    "agent": agent.state_dict()}, buf)
+        atomic_write_bytes(ckpt_file, buf.getvalue())
+
+    def eval_row(steps_per_s: float | None) -> dict[str, Any]:
+        row = {"env_steps": steps, "wall_s": round(wall, 3), **evaluate(agent, eval_env, trial.eval_episodes)}
+        row["steps_per_s"] = round(steps_per_s, 1) if steps_per_s else ""
+        row.update({k: v for k, v in agent.metrics().items() if k not in row})
+        return row
+
+    if not rows:
+        record(eval_row(None))
+    total = 0 if method.evaluation_only else trial.env_steps
+    bar = tqdm(total=trial.env_steps, initial=steps, unit="step", disable=not progress, dynamic_ncols=True,
+               desc=f"{task.name}/{trial.method}/seed-{trial.seed}")
+    n_evals = len(rows)
+    while steps < total:
+        chunk = min(trial.eval_every - steps % trial.eval_every, total - steps)
+        t0 = time.perf_counter()
+        done_before = steps
+
+        def callback(n: int) -> bool:
+            bar.update(done_before + n - bar.n)
+            return True
+
+        agent.learn(chunk, callback)
+        dt = time.perf_counter() - t0
+        # Agents that train in whole rollouts may overshoot the chunk; they report their true count.
+        steps = int(getattr(agent, "env_steps", steps + chunk))
+        wall += dt
+        bar.update(steps - bar.n)
+        record(eval_row((steps - done_before) / dt if dt > 0 else None))
+        n_evals += 1
+        bar.set_postfix(success=f"{rows[-1]['success_rate']:.2f}")
+        if n_evals % trial.checkpoint_every == 0 or steps >= total:
+            save_checkpoint()
+    bar.close()
+    writer.close()
+    last = rows[-1]
+    summary = {
+        "status": "complete", "config_hash": resolved["hash"], "env_steps": steps, "wall_s": round(wall, 3),
+        "final_success_rate": last["success_rate"], "final_return_mean": last["return_mean"],
+        "evaluations": len(rows), "artifacts": {k: str(v) for k, v in artifacts.items()},
+    }
+    for key in ("meaningful_skill_ratio",):
+        if key in last:
+            summary[key] = last[key]
+    atomic_write_json(run.summary, summary)
+    return summary
