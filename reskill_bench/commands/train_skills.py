@@ -1,0 +1,91 @@
+"""``reskill-bench train-skills``: train a skill model on a demonstration dataset, as a cached artifact."""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import tempfile
+import os
+from pathlib import Path
+
+from reskill_bench.errors import UserError, unknown_name
+
+EPILOG = """\
+examples:
+  reskill-bench train-skills ~/.cache/reskill-bench/dataset/<key>
+  reskill-bench train-skills data/ --config released
+  reskill-bench train-skills data/ --set epochs=20 --set beta=1e-3 --out skills.pt
+  reskill-bench train-skills data/ --cache /shared/cache --threads 2
+
+The model is stored under <cache>/skill-model/<key>/ (model.pt, metrics.csv, config.json, tb/), keyed by
+the dataset's content hash and the resolved config: running the same command again trains nothing.
+Configs: paper (the ReSkill paper's values, default) and released (the released code's values); any
+field can be overridden with --set key=value (e.g. z_dim, beta, epochs, lr, flow_lr, decoder_hidden=128,64).
+"""
+
+MODELS = ("reskill",)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "train-skills", help="train a skill model (beta-VAE + flow prior) on a dataset",
+        description="Train a skill model on a demonstration dataset; cached by dataset hash and config.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("dataset", metavar="DATASET", help="a dataset written by `reskill-bench collect`")
+    p.add_argument("--model", default="reskill", help="skill model (default reskill)")
+    p.add_argument("--config", default="paper", help="named config: paper (default) or released")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config field (repeatable)")
+    p.add_argument("--out", help="also copy the trained checkpoint to this path")
+    p.add_argument("--cache", help="artifact store root (default $RESKILL_BENCH_CACHE or ~/.cache/reskill-bench)")
+    p.add_argument("--threads", type=int, help="torch threads (default: torch's own choice)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def _copy_atomic(src: Path, dst: Path) -> None:
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=dst.parent, prefix=f".{dst.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        shutil.copyfile(src, tmp)
+        os.replace(tmp, dst)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from reskill_bench.io import read_json
+    from reskill_bench.skills.build import MODEL_FILE, build_skill_model
+    from reskill_bench.skills.config import get_config, parse_overrides
+    from reskill_bench.store import ArtifactStore
+
+    if args.model not in MODELS:
+        raise unknown_name("skill model", args.model, MODELS)
+    if args.threads is not None:
+        if args.threads < 1:
+            raise UserError("--threads must be >= 1")
+        torch.set_num_threads(args.threads)
+    config = get_config(args.config, parse_overrides(args.overrides))
+    dataset = Path(args.dataset).expanduser()
+    if not dataset.exists():
+        raise UserError(f"dataset {args.dataset!r} does not exist")
+    store = ArtifactStore(args.cache) if args.cache else ArtifactStore()
+    path, trained = build_skill_model(dataset, config, model=args.model, store=store,
+                                      progress=not args.no_progress)
+    manifest = read_json(path / "ARTIFACT.json")
+    final = manifest.get("final", {})
+    state = "trained" if trained else "already built, reused"
+    print(f"skill model ({config.name}, {state}): {path / MODEL_FILE}")
+    if final:
+        print(f"  epochs {final.get('epoch')}  val recon MSE {final.get('val_recon', float('nan')):.5f}  "
+              f"val flow NLL {final.get('val_flow_nll', float('nan')):.3f}  "
+              f"{manifest.get('s_per_epoch', float('nan')):.1f} s/epoch")
+    if args.out:
+        _copy_atomic(path / MODEL_FILE, Path(args.out).expanduser())
+        print(f"  copied to {args.out}")
+    return 0

@@ -1,0 +1,112 @@
+"""Skill models as artifacts: trained once per (dataset content, config), then reused.
+
+An artifact directory holds ``model.pt`` (the checkpoint), ``metrics.csv`` (one row per epoch),
+``config.json`` and ``tb/`` (TensorBoard event files of the same curves).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+from reskill_bench.errors import UserError
+from reskill_bench.io import atomic_write_csv, atomic_write_json
+from reskill_bench.skills.config import SkillConfig
+
+KIND = "skill-model"
+#: bump when the training recipe's output changes for the same (dataset, config)
+RECIPE_VERSION = 1
+MODEL_FILE = "model.pt"
+_MANIFEST = "ARTIFACT.json"  # the store's manifest: not part of a dataset's content
+
+
+def dataset_hash(path: str | os.PathLike) -> str:
+    """sha256 of a dataset's content: the file, or every file of a dataset directory (names included)."""
+    path = Path(path).expanduser()
+    if not path.exists():
+        raise UserError(f"dataset {str(path)!r} does not exist")
+    h = hashlib.sha256()
+    files = [path] if path.is_file() else sorted(
+        p for p in path.rglob("*") if p.is_file() and p.name != _MANIFEST and not p.name.startswith("."))
+    if not files:
+        raise UserError(f"dataset {str(path)!r} holds no files")
+    for f in files:
+        if f != path:  # a directory: its layout is part of its content
+            h.update(str(f.relative_to(path)).encode() + b"\0")
+        with open(f, "rb") as fh:
+            for chunk in iter(lambda: fh.read(1 << 20), b""):
+                h.update(chunk)
+    return h.hexdigest()
+
+
+def artifact_params(model: str, data_hash: str, config: SkillConfig) -> dict[str, Any]:
+    """What a skill-model artifact's key is the hash of."""
+    return {"model": model, "dataset_sha256": data_hash, "config": config.to_dict()}
+
+
+def train_into(out_dir: Path, dataset_path: Path, config: SkillConfig, *, data_hash: str,
+               progress: bool = True) -> dict[str, Any]:
+    """Load the dataset, train, and write the artifact's files into ``out_dir``; returns manifest extras."""
+    from reskill_bench.data import load_dataset, windows_from_dataset
+    from reskill_bench.skills.model import save_skill_model
+    from reskill_bench.skills.train import train_skill_model
+
+    ds = load_dataset(dataset_path)
+    train, val = windows_from_dataset(ds, horizon=config.horizon, val_fraction=config.val_fraction,
+                                      seed=config.seed)
+    rows: list[dict[str, Any]] = []
+    writer = None
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+
+        writer = SummaryWriter(log_dir=str(out_dir / "tb"))
+    except ImportError:  # tensorboard is a declared dependency; without it only the CSV is written
+        writer = None
+
+    def on_epoch(row: dict[str, Any]) -> None:
+        rows.append(row)
+        atomic_write_csv(out_dir / "metrics.csv", rows, first=["epoch"])
+        if writer is not None:
+            for k, v in row.items():
+                if k != "epoch":
+                    split, _, name = k.partition("_")
+                    writer.add_scalar(f"{name}/{split}" if name else k, v, row["epoch"])
+            writer.flush()
+
+    atomic_write_json(out_dir / "config.json", config.to_dict())
+    start = time.perf_counter()
+    try:
+        model, history = train_skill_model(train, val, config, progress=progress, on_epoch=on_epoch)
+    finally:
+        if writer is not None:
+            writer.close()
+    wall = time.perf_counter() - start
+    final = {k: v for k, v in history[-1].items()}
+    meta = {
+        "dataset_path": str(Path(dataset_path).expanduser().resolve()), "dataset_sha256": data_hash,
+        "train_windows": len(train), "val_windows": len(val), "train_episodes": int(len(set(train.episodes.tolist()))),
+        "final": final, "train_wall_s": wall,
+    }
+    save_skill_model(model, out_dir / MODEL_FILE, meta=meta)
+    return {"final": final, "train_windows": len(train), "val_windows": len(val), "train_wall_s": wall,
+            "s_per_epoch": wall / max(len(history), 1), "dataset_path": meta["dataset_path"]}
+
+
+def build_skill_model(dataset_path: str | os.PathLike, config: SkillConfig, *, model: str = "reskill",
+                      store=None, progress: bool = True) -> tuple[Path, bool]:
+    """The skill-model artifact for (dataset content, config): ``(directory, trained_now)``."""
+    from reskill_bench.store import ArtifactStore
+
+    store = store or ArtifactStore()
+    dataset_path = Path(dataset_path).expanduser()
+    data_hash = dataset_hash(dataset_path)
+    params = artifact_params(model, data_hash, config)
+    key = store.key(KIND, params, RECIPE_VERSION)
+    if store.exists(KIND, key):
+        return store.path(KIND, key), False
+    path = store.build(KIND, params, lambda tmp: train_into(tmp, dataset_path, config, data_hash=data_hash,
+                                                             progress=progress), RECIPE_VERSION)
+    return path, True
