@@ -81,6 +81,8 @@ class Method:
     description: ClassVar[str] = ""
     config_class: ClassVar[type] = type(None)
     presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {}
+    #: the kinds of artifact it needs, for listings (``artifacts()`` says exactly which ones)
+    requires: ClassVar[tuple[str, ...]] = ()
     #: evaluation-only methods (``scripted``) are never trained: ``learn`` is not called
     evaluation_only: ClassVar[bool] = False
 
