@@ -1,0 +1,69 @@
+"""``scripted``: the demonstration controllers, unchanged, on a downstream task (evaluation only).
+
+The row shows how far the domain shift hurts the demonstrators themselves: the same push / pick-and-place
+/ hook state machines that produced the skill datasets, run noise-free on the shifted task. Which
+controller runs is the task's ``demonstrators`` entry (e.g. push on Slippery Push), or ``controller=...``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from reskill_bench.errors import unknown_name
+from reskill_bench.methods import Method
+from reskill_bench.tasks.fetch.demonstrators import get_demonstrator, list_demonstrators
+
+
+@dataclass
+class ScriptedConfig:
+    controller: str = "auto"  # "auto": the task's first listed demonstrator
+    noise: float = 0.0  # exploration noise amplitude; 0 = the noise-free controller
+
+
+class ScriptedAgent:
+    """Wraps a demonstrator; nothing to learn, nothing to checkpoint but the RNG seed."""
+
+    def __init__(self, controller: str, noise: float, seed: int):
+        self.controller = get_demonstrator(controller, noise=noise)
+        self.seed = seed
+        self._episode = 0
+
+    env_steps = 0
+
+    def learn(self, env_steps, callback=None) -> None:
+        raise RuntimeError("the scripted method is evaluation-only")
+
+    def reset_episode(self) -> None:
+        self.controller.reset(np.random.default_rng([self.seed, self._episode]))
+        self._episode += 1
+
+    def act(self, obs: dict, deterministic: bool = True) -> np.ndarray:
+        return self.controller.act(obs)
+
+    def state_dict(self) -> dict:
+        return {"episode": self._episode}
+
+    def load_state_dict(self, state: dict) -> None:
+        self._episode = int(state["episode"])
+
+    def metrics(self) -> dict[str, float]:
+        return {}
+
+
+class Scripted(Method):
+    name = "scripted"
+    description = "the demonstration controllers unchanged on the task (evaluation only)"
+    config_class = ScriptedConfig
+    evaluation_only = True
+
+    def build_agent(self, task, config: ScriptedConfig, seed, artifacts, env_fn):
+        controller = config.controller
+        if controller == "auto":
+            if not task.demonstrators:
+                raise unknown_name(f"controller for task {task.name} (it lists none)", "auto", list_demonstrators())
+            controller = task.demonstrators[0]
+        if controller not in list_demonstrators():
+            raise unknown_name("controller", controller, list_demonstrators())
+        return ScriptedAgent(controller, config.noise, seed)
