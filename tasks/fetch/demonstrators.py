@@ -41,6 +41,9 @@ __all__ = [
     "DEMONSTRATORS", "get_demonstrator", "list_demonstrators",
 ]
 
+#: bump when a controller's behaviour changes: datasets in the artifact store are keyed by it
+VERSION = 1
+
 #: default exploration amplitude, in action units (1 = 5 cm of mocap displacement): the original's x 0.5
 DEFAULT_NOISE = 0.5
 
@@ -65,6 +68,7 @@ class Demonstrator(Protocol):
 
     name: str
     noise: float
+    phases: tuple[str, ...]
 
     def reset(self, rng: np.random.Generator) -> None: ...
 
@@ -127,11 +131,15 @@ class _ScriptedBase:
     """Shared machinery: the phase, the noise path, and the action assembly."""
 
     name = "base"
+    #: every phase of the state machine, in order (datasets record the phase index of each step)
+    phases: tuple[str, ...] = ("start",)
     final_phases: tuple[str, ...] = ()
     first_phase = "start"
     #: proportional gain from a position error (m) to an action (1 = 5 cm): 10 closes ~half the gap a step
     gain = 10.0
     max_speed = 1.0
+    #: distance (m) to a phase's target below which the noise fades linearly to zero
+    noise_fade = 0.05
 
     def __init__(self, noise: float = DEFAULT_NOISE, noise_period: float = 25.0):
         self.noise = float(noise)
@@ -158,22 +166,30 @@ class _ScriptedBase:
     def in_final_phase(self) -> bool:
         return self._phase in self.final_phases
 
+    @property
+    def phase_index(self) -> int:
+        return self.phases.index(self._phase)
+
     def _go(self, phase: str) -> None:
         if phase != self._phase:
             self._phase, self._steps_in_phase = phase, 0
 
     def _move(self, grip: np.ndarray, target: np.ndarray, speed: float | None = None) -> np.ndarray:
-        """xyz action moving the gripper towards ``target`` (a P-controller with a speed cap)."""
-        v = self.gain * (np.asarray(target) - grip)
+        """xyz action moving the gripper towards ``target`` (a P-controller with a per-axis speed cap)."""
+        err = np.asarray(target) - grip
+        self._target_dist = float(np.linalg.norm(err))
         cap = self.max_speed if speed is None else speed
-        n = np.max(np.abs(v))
-        return v * (cap / n) if n > cap else v
+        # Clip per axis rather than rescale: a long horizontal move keeps full authority over height.
+        return np.clip(self.gain * err, -cap, cap)
 
     def act(self, obs: dict) -> np.ndarray:
         o = np.asarray(obs["observation"], dtype=np.float64)
         goal = np.asarray(obs["desired_goal"], dtype=np.float64)
+        self._target_dist = np.inf
         xyz, grip_cmd, noise_gain = self._control(o, goal)
-        noise = self._noise() * noise_gain
+        # Fade the noise in the last few cm to a phase's target: the path varies, the endpoint does not
+        # (a P-controller would otherwise settle noise/gain away from it, up to 5 cm at amplitude 0.5).
+        noise = self._noise() * noise_gain * min(1.0, self._target_dist / self.noise_fade)
         self.t += 1
         self._steps_in_phase += 1
         action = np.empty(4, dtype=np.float32)
@@ -196,11 +212,14 @@ class PushDemonstrator(_ScriptedBase):
     """
 
     name = "push"
+    phases = ("approach", "descend", "push")
     first_phase = "approach"
     final_phases = ("push",)
     #: gripper-to-block-centre distance behind the block when pushing (half block + finger)
     contact = 0.045
     hover = 0.06
+    push_speed = 0.8  # action units (0.8 = 4 cm per step)
+    steer_gain = 15.0
 
     def _control(self, o, goal):
         grip, block = o[GRIP], o[OBJ]
@@ -212,27 +231,27 @@ class PushDemonstrator(_ScriptedBase):
         along = float(np.dot(grip[:2] - block[:2], u))  # negative when behind the block
 
         if self._phase == "approach":
-            above = behind + [0.0, 0.0, self.hover]
-            # Only rise when the gripper could hit the block on the way (it is near the block's footprint).
-            if np.linalg.norm(grip[:2] - block[:2]) < 0.06 and grip[2] < block[2] + 0.04:
-                return np.array([0.0, 0.0, 1.0]), CLOSE, 0.3
-            target = above if np.linalg.norm(grip[:2] - behind[:2]) > 0.03 else behind
-            if np.linalg.norm(grip[:2] - behind[:2]) < 0.02:
+            near_behind = np.linalg.norm(grip[:2] - behind[:2]) < 0.02
+            if near_behind:
                 self._go("descend")
-            return self._move(grip, target), CLOSE, 1.0
+            elif np.linalg.norm(grip[:2] - block[:2]) < 0.07 and grip[2] < block[2] + 0.04:
+                # Low and next to the block but not behind it: rise first so the move cannot knock it.
+                return np.array([0.0, 0.0, 1.0]), CLOSE, 0.3
+            return self._move(grip, behind + [0.0, 0.0, self.hover]), CLOSE, 1.0
         if self._phase == "descend":
             if grip[2] - block[2] < 0.015:
                 self._go("push")
             elif np.linalg.norm(grip[:2] - behind[:2]) > 0.04:
                 self._go("approach")
             return self._move(grip, behind), CLOSE, 0.3
-        # push: aim at the point just behind the block, pushed forwards along u; steer laterally.
-        if lateral > 0.03 or along > -0.01:
+        # push: drive forwards along u from just behind the block, steering back onto the block-goal line.
+        if lateral > 0.035 or along > -0.01:
             self._go("approach")
             return np.array([0.0, 0.0, 0.5]), CLOSE, 0.3
-        speed = min(0.6, 0.2 + 6.0 * dist)
-        target = np.r_[block[:2] - u * self.contact + u * 0.05, block[2]]
-        return self._move(grip, target, speed), CLOSE, 0.4
+        speed = min(self.push_speed, 0.15 + 5.0 * dist)
+        line = np.r_[block[:2] - u * self.contact, block[2]]
+        forward = np.r_[u * speed, 0.0]
+        return np.clip(forward + self.steer_gain * (line - grip), -1.0, 1.0), CLOSE, 0.4
 
 
 class PickAndPlaceDemonstrator(_ScriptedBase):
@@ -245,6 +264,7 @@ class PickAndPlaceDemonstrator(_ScriptedBase):
     """
 
     name = "pick-and-place"
+    phases = ("approach", "descend", "grasp", "lift", "carry", "lower", "release")
     first_phase = "approach"
     final_phases = ("lower", "release")
     hover = 0.06
@@ -252,6 +272,7 @@ class PickAndPlaceDemonstrator(_ScriptedBase):
 
     def _reset_state(self) -> None:
         self._lost = 0
+        self._grasp_z = 0.0
 
     def _control(self, o, goal):
         grip, block, fingers = o[GRIP], o[OBJ], o[FINGERS]
@@ -283,11 +304,12 @@ class PickAndPlaceDemonstrator(_ScriptedBase):
             return self._move(grip, target), OPEN, 0.15
         if p == "grasp":
             if self._steps_in_phase >= 3:
+                self._grasp_z = float(block[2])
                 self._go("lift")
             return self._move(grip, block), CLOSE, 0.0
-        carry_z = max(goal[2], block[2]) + self.carry_clearance
+        carry_z = max(goal[2], self._grasp_z) + self.carry_clearance
         if p == "lift":
-            if grip[2] > block[2] + 0.02 or grip[2] > carry_z - 0.02:
+            if block[2] > self._grasp_z + 0.03 or block[2] > carry_z - 0.02:
                 self._go("carry")
             return np.array([0.0, 0.0, 1.0]) * 0.8, CLOSE, 0.2
         if p == "carry":
@@ -323,12 +345,13 @@ class HookDemonstrator(_ScriptedBase):
     """
 
     name = "hook"
+    phases = ("approach", "descend", "grasp", "lift", "reach", "lower", "sweep")
     first_phase = "approach"
     final_phases = ("sweep",)
     #: grasp point on the shaft, measured from the shaft centre towards the robot (-x)
-    grasp_offset = 0.12
+    grasp_offset = 0.165
     #: shaft centre relative to the block when the head is set behind it
-    reach_offset = np.array([-0.135, -0.058])
+    reach_offset = np.array([-0.125, -0.058])
     lift_height = 0.10  # hook centre above the table while travelling over the block
     #: how far (m) from the goal the sweep drives the block, along x
     head_to_block = 0.04
@@ -336,6 +359,7 @@ class HookDemonstrator(_ScriptedBase):
     def _reset_state(self) -> None:
         self._grip_to_hook = None
         self._shaft_y = None
+        self._extra_reach = 0.0
 
     def _grasp_point(self, hook, yaw):
         axis = np.array([np.cos(yaw), np.sin(yaw), 0.0])
@@ -380,22 +404,27 @@ class HookDemonstrator(_ScriptedBase):
             return self._move(grip, np.r_[grip[:2], rest_z + self.lift_height - offset[2]]), CLOSE, 0.2
         # The hook target: head behind the block, shaft beside it on its -y side (lower if the goal is +y).
         if self._shaft_y is None:
-            self._shaft_y = min(block[1], goal[1]) + self.reach_offset[1]
-        hook_target = np.array([block[0] + self.reach_offset[0], self._shaft_y, rest_z])
+            self._shaft_y = block[1] + self.reach_offset[1]
+        hook_target = np.array([block[0] + self.reach_offset[0] + self._extra_reach, self._shaft_y, rest_z])
         if p == "reach":
             t = hook_target + [0.0, 0.0, self.lift_height]
             err = t[:2] - hook[:2]
-            if np.linalg.norm(err) < 0.015:
+            # The head must be clear of the block before it comes down: never lower while short in x.
+            slack = 0.006 if self._steps_in_phase < 15 else 0.012  # the arm lags most at full stretch
+            if err[0] < slack and abs(err[1]) < 0.012:
                 self._go("lower")
             return self._move(grip, t - offset), CLOSE, 0.6
         if p == "lower":
             if hook[2] < rest_z + 0.01:
                 self._go("sweep")
+            elif self._steps_in_phase > 12:  # the head came down on the block: lift, reach further, retry
+                self._extra_reach += 0.015
+                self._go("reach")
             return self._move(grip, hook_target - offset, 0.6), CLOSE, 0.2
         # sweep: drive the block towards the goal with the head (x) and the shaft (+y).
-        bx_err = goal[0] - block[0]
-        shaft_y = max(self._shaft_y, goal[1] + self.reach_offset[1] + 0.015)
-        target = np.array([hook[0] + np.clip(bx_err, -0.04, 0.0), shaft_y, rest_z])
+        err = goal[:2] - block[:2]
+        # +y: the shaft pushes the block; -y: the head's face drags it along by friction.
+        target = np.array([hook[0] + np.clip(err[0], -0.04, 0.0), hook[1] + np.clip(err[1], -0.02, 0.02), rest_z])
         return self._move(grip, target - offset, 0.5), CLOSE, 0.3
 
 

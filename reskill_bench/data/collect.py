@@ -1,0 +1,451 @@
+"""Collect demonstration datasets from a task's scripted demonstrators, in parallel and resumably.
+
+What a dataset is made of:
+
+* Episode ``i`` (``i = 0, 1, 2, ...``) draws everything from ``SeedSequence([seed, i])``: the env reset
+  seed, which demonstrator runs (uniformly among the task's ``demonstrators``), and its noise path. So the
+  data depend only on (task, seed, N, noise), never on the number of workers or on how work was split.
+* An episode ends when the task succeeds while the demonstrator is in its final phase (``terminations``
+  true at that step: a demonstration shows how to reach the goal, not how to wait at it), or at the
+  task's horizon (``truncations``). Failed episodes are kept, flagged by ``infos/success``, so the
+  recorded success rate is honest; :func:`~reskill_bench.data.dataset.windows_from_dataset` uses the
+  successful ones by default.
+* Episodes of ``min_steps`` (11) steps or fewer are dropped (too short for one 10-step skill). ``episodes``
+  counts *kept* episodes: the dataset holds the first N kept episodes in index order.
+
+Interruption safety: work is done in fixed chunks of episode indices; each finished chunk is written
+atomically into a ``.partial`` directory next to the destination (``PATH.partial`` for ``--out PATH``,
+``<store>/dataset/.<key>.partial`` in the store) together with the parameters it belongs to. The final
+file appears only by an atomic rename once complete. Ctrl-C or ``kill -9`` therefore leaves no dataset,
+only the ``.partial`` directory; running the same command again resumes from it, and a different command
+aimed at the same destination is refused with a clear message.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import math
+import multiprocessing as mp
+import os
+import shutil
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from reskill_bench import __version__
+from reskill_bench.data.dataset import DATA_FILE, Episode, load_dataset, write_dataset
+from reskill_bench.errors import UserError
+from reskill_bench.store import ArtifactStore, canonical_json
+
+#: episodes of this many steps or fewer are dropped (TASKS.md)
+MIN_STEPS = 11
+#: bump when the collection recipe changes what a given set of parameters produces
+RECIPE_VERSION = 1
+DATASET_KIND = "dataset"
+
+__all__ = ["collect_dataset", "dataset_params", "run_episode", "episode_rng", "throughput_benchmark",
+           "MIN_STEPS", "RECIPE_VERSION"]
+
+
+# -------------------------------------------------------------------------------------------------
+# One episode
+# -------------------------------------------------------------------------------------------------
+def episode_rng(seed: int, index: int) -> tuple[int, np.random.Generator]:
+    """(env reset seed, generator for demonstrator choice and noise) of episode ``index``."""
+    ss = np.random.SeedSequence([int(seed), int(index)])
+    env_seed = int(ss.generate_state(1)[0])
+    return env_seed, np.random.default_rng(ss.spawn(1)[0])
+
+
+def run_episode(env, demonstrator, env_seed: int, rng: np.random.Generator) -> Episode:
+    """Roll out one episode of ``demonstrator`` on ``env`` (a goal-env with a time limit)."""
+    demonstrator.reset(rng)
+    obs, _ = env.reset(seed=env_seed)
+    observation, achieved, desired = [obs["observation"]], [obs["achieved_goal"]], [obs["desired_goal"]]
+    actions, rewards, terms, truncs, succ, phase = [], [], [], [], [], []
+    while True:
+        action = demonstrator.act(obs)
+        phase.append(demonstrator.phase_index)
+        obs, reward, terminated, truncated, info = env.step(action)
+        success = bool(info["is_success"])
+        done = success and demonstrator.in_final_phase
+        observation.append(obs["observation"])
+        achieved.append(obs["achieved_goal"])
+        desired.append(obs["desired_goal"])
+        actions.append(action)
+        rewards.append(reward)
+        succ.append(success)
+        terms.append(bool(terminated) or done)
+        truncs.append(bool(truncated) and not terms[-1])
+        if terms[-1] or truncs[-1]:
+            break
+    return Episode(
+        observation=np.asarray(observation, np.float64), achieved_goal=np.asarray(achieved, np.float64),
+        desired_goal=np.asarray(desired, np.float64), actions=np.asarray(actions, np.float32),
+        rewards=np.asarray(rewards, np.float64), terminations=np.asarray(terms), truncations=np.asarray(truncs),
+        success=np.asarray(succ), phase=np.asarray(phase, np.int8),
+        attrs={"seed": env_seed, "demonstrator": demonstrator.name, "success": bool(succ[-1])},
+    )
+
+
+# -------------------------------------------------------------------------------------------------
+# Chunks (the unit of parallel work and of resumption)
+# -------------------------------------------------------------------------------------------------
+_WORKER_ENVS: dict[str, Any] = {}
+
+
+def _chunk_size(episodes: int) -> int:
+    # A function of N only (so a resumed run finds the same chunks): small enough that two workers
+    # share a small job, large enough that per-chunk overhead stays negligible.
+    return max(1, min(25, math.ceil(episodes / 16)))
+
+
+def _chunk_path(partial: Path, c: int) -> Path:
+    return partial / f"chunk-{c:06d}.npz"
+
+
+def _worker_init() -> None:
+    # Ctrl-C reaches the whole process group: let the parent handle it (and stop the pool) alone.
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run_chunk(job: tuple[dict, str, int, int]) -> tuple[int, int]:
+    """Collect episodes ``[lo, hi)`` of chunk ``c`` into ``partial``; returns (c, kept)."""
+    params, partial, c, size = job
+    from reskill_bench.tasks import get_task
+    from reskill_bench.tasks.fetch.demonstrators import get_demonstrator
+
+    task = params["task"]
+    if task not in _WORKER_ENVS:
+        _WORKER_ENVS[task] = get_task(task).make()
+    env = _WORKER_ENVS[task]
+    names = params["demonstrators"]
+    kept: list[tuple[int, int, Episode]] = []
+    dropped: list[int] = []
+    for i in range(c * size, (c + 1) * size):
+        env_seed, rng = episode_rng(params["seed"], i)
+        d = int(rng.integers(len(names)))
+        ep = run_episode(env, get_demonstrator(names[d], noise=params["noise"]), env_seed, rng)
+        if len(ep) <= params["min_steps"]:
+            dropped.append(i)
+        else:
+            kept.append((i, d, ep))
+    arrays: dict[str, np.ndarray] = {
+        "index": np.array([k[0] for k in kept], np.int64), "demo": np.array([k[1] for k in kept], np.int64),
+        "env_seed": np.array([k[2].attrs["seed"] for k in kept], np.int64),
+        "length": np.array([len(k[2]) for k in kept], np.int64), "dropped": np.array(dropped, np.int64),
+    }
+    for name in ("observation", "achieved_goal", "desired_goal", "actions", "rewards", "terminations",
+                 "truncations", "success", "phase"):
+        parts = [getattr(k[2], name) for k in kept]
+        arrays[name] = np.concatenate(parts) if parts else np.zeros((0,))
+    path = _chunk_path(Path(partial), c)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    with open(tmp, "wb") as f:
+        np.savez(f, **arrays)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    return c, len(kept)
+
+
+def _read_chunk(path: Path, names: list[str]) -> list[Episode]:
+    with np.load(path) as z:
+        a = {k: z[k] for k in z.files}
+    episodes, so, sa = [], 0, 0
+    for j, T in enumerate(a["length"]):
+        T = int(T)
+        name = names[int(a["demo"][j])]
+        ep = Episode(
+            observation=a["observation"][so:so + T + 1], achieved_goal=a["achieved_goal"][so:so + T + 1],
+            desired_goal=a["desired_goal"][so:so + T + 1], actions=a["actions"][sa:sa + T],
+            rewards=a["rewards"][sa:sa + T], terminations=a["terminations"][sa:sa + T],
+            truncations=a["truncations"][sa:sa + T], success=a["success"][sa:sa + T], phase=a["phase"][sa:sa + T],
+            attrs={"seed": int(a["env_seed"][j]), "demonstrator": name,
+                   "success": bool(a["success"][sa + T - 1]), "source_index": int(a["index"][j])},
+        )
+        episodes.append(ep)
+        so += T + 1
+        sa += T
+    return episodes
+
+
+def _chunk_counts(path: Path) -> tuple[int, int]:
+    with np.load(path) as z:
+        return int(z["length"].shape[0]), int(z["dropped"].shape[0])
+
+
+# -------------------------------------------------------------------------------------------------
+# A whole collection
+# -------------------------------------------------------------------------------------------------
+def dataset_params(task: str, episodes: int, seed: int = 0, noise: float | None = None) -> dict[str, Any]:
+    """Everything that determines a dataset (its content address), validated."""
+    from reskill_bench.tasks import get_task
+    from reskill_bench.tasks.fetch import demonstrators as demos
+
+    spec = get_task(task)
+    if not spec.demonstrators:
+        raise UserError(f"task {task!r} has no scripted demonstrators to collect from")
+    if episodes < 1:
+        raise UserError(f"--episodes must be >= 1, got {episodes}")
+    noise = demos.DEFAULT_NOISE if noise is None else float(noise)
+    if not 0.0 <= noise <= 1.0:
+        raise UserError(f"--noise must be in [0, 1] (action units), got {noise}")
+    for name in spec.demonstrators:
+        demos.get_demonstrator(name)  # unknown names fail here, with close matches
+    return {
+        "task": task, "episodes": int(episodes), "seed": int(seed), "noise": noise,
+        "demonstrators": list(spec.demonstrators), "min_steps": MIN_STEPS,
+        "recipe_version": RECIPE_VERSION, "demonstrator_version": demos.VERSION,
+    }
+
+
+def _lock(partial: Path):
+    partial.mkdir(parents=True, exist_ok=True)
+    fh = open(partial / "LOCK", "w")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        fh.close()
+        raise UserError(f"another collection is writing {partial} right now; wait for it or stop it") from None
+    fh.write(str(os.getpid()))
+    fh.flush()
+    return fh
+
+
+def _check_partial(partial: Path, params: dict) -> None:
+    """Refuse to resume a partial collection made with other parameters; record ours otherwise."""
+    pfile = partial / "params.json"
+    mine = canonical_json(params)
+    if pfile.exists():
+        theirs = pfile.read_text().strip()
+        if theirs != mine:
+            raise UserError(
+                f"{partial} holds a partial collection with other parameters ({theirs}); "
+                f"remove it or choose another destination")
+    else:
+        tmp = pfile.with_name(f".params.json.tmp-{os.getpid()}")
+        tmp.write_text(mine + "\n")
+        os.replace(tmp, pfile)
+
+
+def _collect_chunks(params: dict, partial: Path, workers: int, progress: bool) -> tuple[list[int], int]:
+    """Run chunks until the first N kept episodes (in index order) are all on disk.
+
+    Returns (chunk ids in order, kept episodes in them). Chunks already in ``partial`` are reused.
+    """
+    from tqdm import tqdm
+
+    n = params["episodes"]
+    size = _chunk_size(n)
+    done: dict[int, int] = {}
+    for p in partial.glob("chunk-*.npz"):
+        try:
+            done[int(p.stem.split("-")[1])] = _chunk_counts(p)[0]
+        except Exception:  # an unreadable chunk (torn by a crash of the filesystem): redo it
+            p.unlink(missing_ok=True)
+
+    def prefix() -> tuple[int, int]:
+        """(number of leading complete chunks, kept episodes in them)."""
+        c = kept = 0
+        while c in done and kept < n:
+            kept += done[c]
+            c += 1
+        return c, kept
+
+    bar = tqdm(total=n, unit="ep", desc=f"collect {params['task']}", disable=not progress, smoothing=0.05,
+               dynamic_ncols=True, file=sys.stderr)
+    bar.update(min(n, sum(done.values())))
+    if prefix()[1] >= n:
+        bar.close()
+        return list(range(prefix()[0])), prefix()[1]
+
+    in_flight: set[int] = set()
+
+    def lowest_missing() -> int:
+        c = 0
+        while c in done or c in in_flight:
+            c += 1
+        return c
+
+    def want_more() -> bool:
+        # Estimate: every running chunk keeps all its episodes. Dropped ones are made up afterwards.
+        return n - sum(done.values()) - size * len(in_flight) > 0
+
+    def finish(c: int, k: int) -> None:
+        done[c] = k
+        bar.update(max(0, min(k, n - bar.n)))
+        if k == 0 and len(done) > 20 and sum(done.values()) == 0:
+            raise RuntimeError(f"every episode of {params['task']} is {params['min_steps']} steps or fewer")
+
+    job = lambda c: (params, str(partial), c, size)  # noqa: E731
+    try:
+        if workers <= 1:
+            while prefix()[1] < n:
+                finish(*_run_chunk(job(lowest_missing())))
+        else:
+            ctx = mp.get_context("forkserver")
+            ctx.set_forkserver_preload(["reskill_bench.data.collect", "reskill_bench.tasks.fetch.tasks"])
+            with ctx.Pool(workers, initializer=_worker_init) as pool:
+                pending: dict[int, Any] = {}
+                while prefix()[1] < n:
+                    while len(pending) < 2 * workers and (want_more() or not pending):
+                        c = lowest_missing()
+                        pending[c] = pool.apply_async(_run_chunk, (job(c),))
+                        in_flight.add(c)
+                    finished = [c for c, r in pending.items() if r.ready()]
+                    if not finished:
+                        time.sleep(0.005)
+                        continue
+                    for c in finished:
+                        result = pending.pop(c).get()
+                        in_flight.discard(c)
+                        finish(*result)
+                pool.terminate()  # chunks past the prefix are not needed
+    finally:
+        bar.close()
+    c, kept = prefix()
+    return list(range(c)), kept
+
+
+def _assemble(params: dict, partial: Path, chunks: list[int], dest: Path) -> dict[str, Any]:
+    """Write the first N kept episodes of ``chunks`` to ``dest``; returns the metadata."""
+    from reskill_bench.tasks import get_task
+    from reskill_bench.tasks.fetch.demonstrators import get_demonstrator
+
+    n, names = params["episodes"], params["demonstrators"]
+    episodes: list[Episode] = []
+    drops = []
+    for c in chunks:
+        episodes += _read_chunk(_chunk_path(partial, c), names)
+        with np.load(_chunk_path(partial, c)) as z:
+            drops.append(z["dropped"])
+    episodes = episodes[:n]
+    last_index = episodes[-1].attrs["source_index"]
+    dropped = int(np.sum(np.concatenate(drops) < last_index))
+    spec = get_task(params["task"])
+    per_demo = {}
+    for name in names:
+        mine = [e for e in episodes if e.attrs["demonstrator"] == name]
+        per_demo[name] = {"episodes": len(mine),
+                          "success_rate": float(np.mean([e.succeeded for e in mine])) if mine else None,
+                          "phases": list(get_demonstrator(name).phases)}
+    metadata = {
+        **{k: params[k] for k in ("task", "seed", "noise", "min_steps", "recipe_version", "demonstrator_version")},
+        "gym_id": spec.gym_id, "horizon": spec.horizon, "obs_dim": spec.obs_dim, "action_dim": spec.action_dim,
+        "skill_state_dim": spec.skill_state_dim,
+        "demonstrators": {name: 1.0 / len(names) for name in names}, "per_demonstrator": per_demo,
+        "episodes_requested": n, "episodes": len(episodes), "episodes_dropped": dropped,
+        "attempts": last_index + 1, "total_steps": int(sum(len(e) for e in episodes)),
+        "success_rate": float(np.mean([e.succeeded for e in episodes])) if episodes else 0.0,
+        "harness_version": __version__, "params_key": ArtifactStore.key(DATASET_KIND, params, RECIPE_VERSION),
+        "seeding": "episode i: numpy SeedSequence([seed, i]) -> env reset seed, demonstrator choice, noise path",
+        "episode_end": "task success while the demonstrator is in its final phase (terminations), else the "
+                       "task horizon (truncations)",
+    }
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    write_dataset(dest, episodes, metadata)
+    return metadata
+
+
+def _collect_to(params: dict, dest: Path, partial: Path, workers: int, progress: bool) -> dict[str, Any]:
+    lock = _lock(partial)
+    try:
+        _check_partial(partial, params)
+        chunks, kept = _collect_chunks(params, partial, workers, progress)
+        metadata = _assemble(params, partial, chunks, dest)
+    finally:
+        lock.close()
+    shutil.rmtree(partial, ignore_errors=True)
+    return metadata
+
+
+def collect_dataset(
+    task: str,
+    episodes: int,
+    seed: int = 0,
+    workers: int = 1,
+    noise: float | None = None,
+    store: ArtifactStore | None = None,
+    out: str | os.PathLike | None = None,
+    progress: bool = True,
+) -> Path:
+    """Collect ``episodes`` kept demonstration episodes of ``task``; returns the dataset file's path.
+
+    Without ``out`` the dataset is an artifact of ``store`` (default :class:`ArtifactStore`), addressed by
+    :func:`dataset_params`: an existing complete one is reused without collecting. With ``out`` it is
+    written to that file; an existing file there is reused if it holds the same parameters and refused
+    otherwise. ``workers`` changes only the speed, never the data. ``noise`` is the exploration amplitude in
+    action units (default the demonstrators' 0.5; 0 for noise-free demonstrations).
+    """
+    params = dataset_params(task, episodes, seed, noise)
+    if workers < 1:
+        raise UserError(f"--workers must be >= 1, got {workers}")
+    if out is None:
+        store = store or ArtifactStore()
+        key = store.key(DATASET_KIND, params, RECIPE_VERSION)
+        partial = store.partial_dir(DATASET_KIND, key)
+
+        def builder(tmp: Path) -> dict:
+            md = _collect_to(params, tmp / DATA_FILE, partial, workers, progress)
+            return {"episodes": md["episodes"], "success_rate": md["success_rate"],
+                    "total_steps": md["total_steps"], "harness_version": __version__}
+
+        return store.build(DATASET_KIND, params, builder, RECIPE_VERSION) / DATA_FILE
+    dest = Path(out).expanduser()
+    key = ArtifactStore.key(DATASET_KIND, params, RECIPE_VERSION)
+    if dest.is_dir():
+        raise UserError(f"--out {dest} is a directory; give a file path such as {dest / 'demos.hdf5'}")
+    if dest.exists():
+        try:
+            existing = load_dataset(dest).metadata.get("params_key")
+        except UserError:
+            existing = None
+        if existing == key:
+            return dest
+        raise UserError(f"--out {dest} already exists and holds a different dataset; remove it or choose "
+                        f"another path")
+    _collect_to(params, dest, Path(f"{dest}.partial"), workers, progress)
+    return dest
+
+
+# -------------------------------------------------------------------------------------------------
+# Throughput benchmark (called by benchmarks/collect_throughput.py and usable from `bench`)
+# -------------------------------------------------------------------------------------------------
+def throughput_benchmark(
+    task: str = "fetch-place-multigoal",
+    episodes: int = 1000,
+    workers: tuple[int, ...] = (1, 2),
+    seed: int = 0,
+    root: str | os.PathLike | None = None,
+    log: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """Collect the same dataset with each worker count, side by side in one run, and report episodes/s.
+
+    Each run writes into a fresh temporary directory (nothing is reused between them); the figures are
+    kept episodes per second over the whole collection, start-up and the final file included. Returns
+    ``{"runs": [{"workers", "seconds", "eps_per_s", "steps_per_s"}, ...], "ratio": eps(last)/eps(first)}``.
+    """
+    import tempfile
+
+    runs = []
+    with tempfile.TemporaryDirectory(dir=root) as tmp:
+        for w in workers:
+            out = Path(tmp) / f"w{w}.hdf5"
+            t0 = time.perf_counter()
+            collect_dataset(task, episodes, seed=seed, workers=w, out=out, progress=False)
+            dt = time.perf_counter() - t0
+            steps = load_dataset(out).total_steps
+            runs.append({"workers": w, "seconds": dt, "eps_per_s": episodes / dt, "steps_per_s": steps / dt})
+            log(f"{task}: {episodes} episodes, {w} worker(s): {dt:.1f} s, {episodes / dt:.1f} episodes/s, "
+                f"{steps / dt:.0f} env steps/s")
+    ratio = runs[-1]["eps_per_s"] / runs[0]["eps_per_s"]
+    log(f"speed-up {workers[-1]} vs {workers[0]} worker(s): {ratio:.2f}x")
+    return {"task": task, "episodes": episodes, "runs": runs, "ratio": ratio}

@@ -1,0 +1,227 @@
+"""The content-addressed artifact store (DESIGN.md, "Offline prerequisites").
+
+Datasets, skill models, BC policies and behavioural priors are *artifacts*: each is determined by its kind,
+its parameters and the version of the recipe that builds it, so it is stored under the hash of exactly
+those, built once, and reused by every later command that asks for the same thing.
+
+Layout under the root (default ``$RESKILL_BENCH_CACHE``, else ``~/.cache/reskill-bench``)::
+
+    <root>/<kind>/<key>/            one artifact (a directory; its files are the builder's business)
+    <root>/<kind>/<key>/ARTIFACT.json   the manifest, written last: its presence means "complete"
+    <root>/<kind>/.<key>.tmp-<pid>-<rand>/   a build in progress (never read as an artifact)
+    <root>/<kind>/.<key>.partial/       finished steps of a resumable build (see :meth:`partial_dir`)
+
+A build writes into a temporary directory next to the target and renames it into place in one
+``os.rename``, after writing the manifest inside it. So a crash (Ctrl-C, ``kill -9``, power loss) leaves at
+worst a temporary directory, which :meth:`ArtifactStore.exists` never reports and :meth:`clean_partial`
+removes; a directory without a manifest is never mistaken for a complete artifact. On a multi-node cluster
+the root must be shared storage (rename is atomic within one filesystem).
+
+Example::
+
+    store = ArtifactStore()
+    path = store.build("dataset", {"task": "fetch-hook", "episodes": 2000, "seed": 0},
+                       lambda tmp: write_dataset(tmp / "data.hdf5"))
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from reskill_bench.errors import UserError
+
+__all__ = ["ArtifactStore", "canonical_json", "default_root", "MANIFEST", "ENV_VAR"]
+
+ENV_VAR = "RESKILL_BENCH_CACHE"
+MANIFEST = "ARTIFACT.json"
+
+
+def default_root() -> Path:
+    """``$RESKILL_BENCH_CACHE`` if set, else ``~/.cache/reskill-bench``."""
+    env = os.environ.get(ENV_VAR)
+    return Path(env).expanduser() if env else Path.home() / ".cache" / "reskill-bench"
+
+
+def _plain(value: Any) -> Any:
+    """JSON-able form of a parameter value (numpy scalars/arrays, tuples, paths)."""
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Path):
+        return str(value)
+    if isinstance(value, float) and value.is_integer():
+        # 1.0 and 1 mean the same parameter; hash them the same way.
+        return int(value)
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    raise TypeError(f"artifact parameter of type {type(value).__name__} cannot be hashed: {value!r}")
+
+
+def canonical_json(obj: Any) -> str:
+    """Deterministic JSON (sorted keys, no whitespace) of plain parameter values."""
+    return json.dumps(_plain(obj), sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+class ArtifactStore:
+    """A directory of content-addressed artifacts.
+
+    ``kind`` names the recipe (``dataset``, ``skill-model``, ...); ``params`` is everything that
+    determines the result; ``version`` is the recipe's code version (bump it when the builder's output
+    changes for the same params, so old artifacts are not reused).
+    """
+
+    def __init__(self, root: str | os.PathLike | None = None):
+        self.root = Path(root).expanduser() if root is not None else default_root()
+
+    def __repr__(self) -> str:
+        return f"ArtifactStore({str(self.root)!r})"
+
+    # -- addressing -----------------------------------------------------------------------------
+    @staticmethod
+    def key(kind: str, params: Mapping[str, Any], version: str | int = 1) -> str:
+        """The artifact's key: sha256 over the canonical JSON of (kind, version, params), 16 hex digits
+        shown (64 bits: collisions are not a practical concern for a cache)."""
+        _check_kind(kind)
+        blob = canonical_json({"kind": kind, "version": version, "params": params})
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+    def path(self, kind: str, key: str) -> Path:
+        """Where the artifact ``key`` of ``kind`` lives (whether or not it exists yet)."""
+        _check_kind(kind)
+        return self.root / kind / key
+
+    def partial_dir(self, kind: str, key: str) -> Path:
+        """Scratch space for a *resumable* build of ``key``: a builder that works in steps (a dataset's
+        chunks) keeps finished steps here, so a rerun after an interruption picks up where it stopped.
+        It is never an artifact; the builder removes it once the artifact is complete."""
+        _check_kind(kind)
+        return self.root / kind / f".{key}.partial"
+
+    def exists(self, kind: str, key: str) -> bool:
+        """True only for a complete artifact (its manifest is present)."""
+        return (self.path(kind, key) / MANIFEST).is_file()
+
+    def manifest(self, kind: str, key: str) -> dict[str, Any]:
+        """The manifest of a complete artifact (kind, key, version, params, created, plus builder info)."""
+        p = self.path(kind, key) / MANIFEST
+        try:
+            return json.loads(p.read_text())
+        except FileNotFoundError:
+            raise UserError(f"no complete {kind} artifact {key} in {self.root}") from None
+        except json.JSONDecodeError as exc:
+            raise UserError(f"corrupt artifact manifest {p}: {exc}") from None
+
+    def list(self, kind: str) -> list[str]:
+        """Keys of the complete artifacts of ``kind``."""
+        d = self.root / kind
+        if not d.is_dir():
+            return []
+        return sorted(p.name for p in d.iterdir() if not p.name.startswith(".") and (p / MANIFEST).is_file())
+
+    # -- building -------------------------------------------------------------------------------
+    def build(
+        self,
+        kind: str,
+        params: Mapping[str, Any],
+        builder: Callable[[Path], Mapping[str, Any] | None],
+        version: str | int = 1,
+    ) -> Path:
+        """The artifact for (kind, params, version): reused if complete, else built now.
+
+        ``builder(tmp_dir)`` writes the artifact's files into ``tmp_dir`` (an empty directory on the same
+        filesystem as the target) and may return a dict of extra manifest entries (counts, metrics). The
+        manifest is written last, then the directory is renamed into place. If two processes build the
+        same artifact at once, the first rename wins and the other's copy is discarded.
+        """
+        key = self.key(kind, params, version)
+        target = self.path(kind, key)
+        if self.exists(kind, key):
+            return target
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{key}.tmp-{os.getpid()}-", dir=target.parent))
+        try:
+            extra = builder(tmp) or {}
+            manifest = {
+                "kind": kind, "key": key, "version": version, "params": _plain(params),
+                "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), **_plain(dict(extra)),
+            }
+            _write_atomic(tmp / MANIFEST, json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+            if target.exists() and not self.exists(kind, key):
+                shutil.rmtree(target)  # a directory without a manifest is debris, not an artifact
+            try:
+                os.rename(tmp, target)
+            except OSError:
+                if not self.exists(kind, key):  # lost a race only if the winner is complete
+                    raise
+                shutil.rmtree(tmp, ignore_errors=True)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        return target
+
+    def clean_partial(self, kind: str | None = None, older_than_s: float = 0.0) -> list[Path]:
+        """Remove leftover temporary build directories (of dead builds) and manifest-less debris.
+
+        Only directories whose builder process is gone (or that are older than ``older_than_s`` when the
+        pid cannot be checked) are removed; returns what was removed.
+        """
+        kinds = [kind] if kind else [p.name for p in self.root.iterdir() if p.is_dir()] if self.root.is_dir() else []
+        removed = []
+        for k in kinds:
+            d = self.root / k
+            if not d.is_dir():
+                continue
+            for p in d.iterdir():
+                if p.name.startswith(".") and ".tmp-" in p.name:
+                    pid = _tmp_pid(p.name)
+                    alive = pid is not None and _pid_alive(pid)
+                    if not alive and time.time() - p.stat().st_mtime >= older_than_s:
+                        shutil.rmtree(p, ignore_errors=True)
+                        removed.append(p)
+        return removed
+
+
+def _check_kind(kind: str) -> None:
+    if not kind or "/" in kind or kind.startswith("."):
+        raise ValueError(f"artifact kind must be a plain name, got {kind!r}")
+
+
+def _tmp_pid(name: str) -> int | None:
+    try:
+        return int(name.split(".tmp-", 1)[1].split("-", 1)[0])
+    except (IndexError, ValueError):
+        return None
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    with open(tmp, "w") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
