@@ -406,10 +406,11 @@ def collect_dataset(
     if dest.exists():
         try:
             existing = load_dataset(dest).metadata.get("params_key")
-        except UserError:
-            existing = None
+        except UserError as exc:
+            raise UserError(f"--out {dest} already exists and is not a readable dataset ({exc}); remove it or "
+                            f"choose another path") from None
         if existing == key:
-            return dest
+            return dest  # the same parameters: the dataset is already there
         raise UserError(f"--out {dest} already exists and holds a different dataset; remove it or choose "
                         f"another path")
     _collect_to(params, dest, Path(f"{dest}.partial"), workers, progress)
