@@ -233,3 +233,35 @@ def test_corrupt_or_foreign_checkpoint_exits_2(tmp_path, capsys):
         assert code == 2 and len(err.splitlines()) == 1 and "Traceback" not in err, err
         with pytest.raises(UserError):
             load_skill_model(path)
+
+
+def test_train_skills_cli_trains_once_then_reuses(tmp_path, capsys, monkeypatch):
+    from reskill_bench.data import collect_dataset
+    from reskill_bench.store import ArtifactStore
+
+    monkeypatch.setenv("RESKILL_BENCH_CACHE", str(tmp_path / "cache"))
+    data = collect_dataset("fetch-place-multigoal", 6, seed=0, store=ArtifactStore(tmp_path / "cache"),
+                           progress=False)
+    argv = ["train-skills", str(data), "--set", "epochs=2", "--set", "batch_size=32", "--threads", "1",
+            "--no-progress", "--out", str(tmp_path / "copy.pt")]
+    assert main(argv) == 0
+    first = capsys.readouterr().out
+    assert "trained" in first and "reused" not in first
+    [key] = ArtifactStore(tmp_path / "cache").list("skill-model")
+    art = tmp_path / "cache" / "skill-model" / key
+    lines = (art / "metrics.csv").read_text().splitlines()
+    assert lines[0].startswith("epoch,") and len(lines) == 3
+    assert any((art / "tb").iterdir())
+    model = load_skill_model(tmp_path / "copy.pt")
+    assert model.meta["dataset_path"].endswith("data.hdf5") and model.meta["final"]["epoch"] == 2
+    mtime = (art / "model.pt").stat().st_mtime_ns
+    # The artifact directory names the same dataset: same content hash, so nothing is trained again.
+    assert main(argv[:1] + [str(data.parent)] + argv[2:]) == 0
+    assert "reused" in capsys.readouterr().out
+    assert (art / "model.pt").stat().st_mtime_ns == mtime
+    # A held-out reconstruction figure comes from the dataset the checkpoint records.
+    assert main(["skills-eval", str(art), "--task", "fetch-table-cleanup", "--samples", "2", "--json"]) == 0
+    heldout = json.loads(capsys.readouterr().out)["heldout"]
+    assert heldout["windows"] > 0 and heldout["recon_mse"] > 0
+    assert main(["train-skills", str(data), "--set", "bogus=1"]) == 2
+    assert "bogus" in capsys.readouterr().err

@@ -20,25 +20,19 @@ KIND = "skill-model"
 #: bump when the training recipe's output changes for the same (dataset, config)
 RECIPE_VERSION = 1
 MODEL_FILE = "model.pt"
-_MANIFEST = "ARTIFACT.json"  # the store's manifest: not part of a dataset's content
 
 
 def dataset_hash(path: str | os.PathLike) -> str:
-    """sha256 of a dataset's content: the file, or every file of a dataset directory (names included)."""
-    path = Path(path).expanduser()
-    if not path.exists():
-        raise UserError(f"dataset {str(path)!r} does not exist")
+    """sha256 of a dataset file's bytes (given the file or the store artifact directory holding it)."""
+    from reskill_bench.data.dataset import resolve_dataset_path
+
+    path = resolve_dataset_path(path)
+    if not path.is_file():
+        raise UserError(f"dataset not found: {path}")
     h = hashlib.sha256()
-    files = [path] if path.is_file() else sorted(
-        p for p in path.rglob("*") if p.is_file() and p.name != _MANIFEST and not p.name.startswith("."))
-    if not files:
-        raise UserError(f"dataset {str(path)!r} holds no files")
-    for f in files:
-        if f != path:  # a directory: its layout is part of its content
-            h.update(str(f.relative_to(path)).encode() + b"\0")
-        with open(f, "rb") as fh:
-            for chunk in iter(lambda: fh.read(1 << 20), b""):
-                h.update(chunk)
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
     return h.hexdigest()
 
 
@@ -100,8 +94,10 @@ def build_skill_model(dataset_path: str | os.PathLike, config: SkillConfig, *, m
     """The skill-model artifact for (dataset content, config): ``(directory, trained_now)``."""
     from reskill_bench.store import ArtifactStore
 
+    from reskill_bench.data.dataset import resolve_dataset_path
+
     store = store or ArtifactStore()
-    dataset_path = Path(dataset_path).expanduser()
+    dataset_path = resolve_dataset_path(dataset_path)
     data_hash = dataset_hash(dataset_path)
     params = artifact_params(model, data_hash, config)
     key = store.key(KIND, params, RECIPE_VERSION)
