@@ -45,7 +45,7 @@ class _Progress(BaseCallback):
     def _on_step(self) -> bool:
         if self.fn is None or self.n_calls % 250:
             return True
-        return bool(self.fn(self.model.num_timesteps - self.start))
+        return bool(self.fn(self.model.num_timesteps))
 
 
 def _rng_state() -> dict[str, Any]:

@@ -48,8 +48,11 @@ class ArtifactSpec:
 
     kind: str
     params: Mapping[str, Any]
-    build: Callable[[Path, Mapping[str, Path]], None] = field(compare=False, repr=False)
+    build: Callable[[Path, Mapping[str, Path]], Any] | None = field(default=None, compare=False, repr=False)
     deps: Mapping[str, ArtifactSpec] = field(default_factory=dict)
+    #: for artifacts with a store recipe of their own (datasets, skill models): ``resolver(store, deps)``
+    #: returns the built path, building through that recipe, so `collect`/`train-skills` and trials share it
+    resolver: Callable[[Any, Mapping[str, Path]], Path] | None = field(default=None, compare=False, repr=False)
 
     def key_params(self) -> dict[str, Any]:
         """What the store hashes: own params plus the identity of every dependency."""
@@ -86,8 +89,11 @@ class Method:
     #: evaluation-only methods (``scripted``) are never trained: ``learn`` is not called
     evaluation_only: ClassVar[bool] = False
 
-    def make_config(self, overrides: Mapping[str, Any] | None = None) -> Any:
-        """The validated config: the ``preset`` named in ``overrides`` (if any), then the other overrides."""
+    def make_config(self, overrides: Mapping[str, Any] | None = None, task: str | None = None) -> Any:
+        """The validated config: the ``preset`` named in ``overrides`` (if any), then the other overrides.
+
+        ``task`` is the task the config is for (a method may use per-task values, e.g. ReSkill's gate).
+        """
         overrides = dict(overrides or {})
         preset = overrides.pop("preset", None)
         values: dict[str, Any] = {}

@@ -87,7 +87,7 @@ def resolve_config(trial: TrialConfig) -> tuple[TaskSpec, Method, Any, dict[str,
     """Validate names and settings; return the task, method, method config and the resolved config dict."""
     task = get_task(trial.task)
     method = get_method(trial.method)
-    config = method.make_config(trial.settings)
+    config = method.make_config(trial.settings, task=task.name)
     resolved = {
         "task": task.name, "method": trial.method, "method_class": f"{type(method).__module__}:{type(method).__name__}",
         "seed": trial.seed, "env_steps": trial.env_steps, "eval_every": trial.eval_every,
@@ -117,6 +117,8 @@ def resolve_artifacts(specs: Mapping[str, ArtifactSpec], store=None) -> dict[str
 
     def resolve(spec: ArtifactSpec) -> Path:
         deps = {name: resolve(d) for name, d in spec.deps.items()}
+        if spec.resolver is not None:
+            return Path(spec.resolver(store, deps))
         return store.build(spec.kind, spec.key_params(), lambda out: spec.build(Path(out), deps))
 
     return {name: resolve(spec) for name, spec in specs.items()}
@@ -315,8 +317,8 @@ def _train(trial, task, method, config, resolved, run: RunDir, store, cache_dir,
         t0 = time.perf_counter()
         done_before = steps
 
-        def callback(n: int) -> bool:
-            bar.update(done_before + n - bar.n)
+        def callback(total_steps: int) -> bool:  # agents report their total env steps so far
+            bar.update(max(0, min(total_steps, trial.env_steps) - bar.n))
             return True
 
         agent.learn(chunk, callback)

@@ -1,0 +1,110 @@
+"""ReSkill and its ablations as methods of the harness.
+
+The method glues the three offline/online pieces together through the artifact store:
+
+    demonstration dataset (collect, on the task's ``skills_from``)  ->  skill model (train-skills)
+    ->  ReSkill agent (high-level PPO through the flow prior + residual PPO) on the downstream task
+
+Settings (``--set``): ``preset=paper|released`` picks both the agent's and the skill model's named
+configuration; ``skills.<field>=...`` sets a skill-model field (e.g. ``skills.beta=1e-3``); every other key
+is an agent field (``residual=false``, ``hl.clip_ratio=0.3``, ``gate_C=18000``, ...).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from reskill_bench.agents.reskill import METHOD_OVERRIDES, ReSkillConfig, get_reskill_config, make_reskill_agent
+from reskill_bench.errors import UserError
+from reskill_bench.methods import ArtifactSettings, ArtifactSpec, Method
+from reskill_bench.skills.config import SkillConfig, get_config
+
+
+@dataclass(frozen=True)
+class ReSkillTrialConfig:
+    """The agent's config and the skill model's config of one ReSkill trial."""
+
+    agent: ReSkillConfig
+    skills: SkillConfig
+
+
+class ReSkill(Method):
+    name = "reskill"
+    description = "ReSkill: high-level PPO through a state-conditioned flow prior over skills + residual PPO"
+    requires = ("dataset", "skill-model")
+    presets = {"paper": {}, "released": {}}
+    #: agent overrides that define this method (the ablations set them)
+    fixed: Mapping[str, str] = METHOD_OVERRIDES["reskill"]
+
+    def make_config(self, overrides: Mapping[str, Any] | None = None, task: str | None = None) -> ReSkillTrialConfig:
+        overrides = dict(overrides or {})
+        preset = str(overrides.pop("preset", "paper"))
+        if preset not in self.presets:
+            from reskill_bench.errors import unknown_name
+
+            raise unknown_name(f"preset of method {self.name}", preset, self.presets)
+        skill_over = {k.split(".", 1)[1]: _text(v) for k, v in overrides.items() if k.startswith("skills.")}
+        agent_over = {k: _text(v) for k, v in overrides.items() if not k.startswith("skills.")}
+        for key, value in self.fixed.items():
+            if key in agent_over and agent_over[key] != value:
+                raise UserError(f"method {self.name} fixes {key}={value}; use method reskill to change it")
+        agent_over.update(self.fixed)
+        return ReSkillTrialConfig(agent=get_reskill_config(preset, task=task, overrides=agent_over),
+                                  skills=get_config(preset, skill_over))
+
+    def artifacts(self, task, config: ReSkillTrialConfig, settings: ArtifactSettings) -> dict[str, ArtifactSpec]:
+        from reskill_bench.data.collect import collect_dataset, dataset_params
+        from reskill_bench.skills.build import build_skill_model
+
+        if task.skills_from is None:
+            raise UserError(f"task {task.name} names no demonstration task to learn skills from")
+        skills = config.skills
+        if settings.skill_epochs is not None:
+            skills = dataclasses.replace(skills, epochs=settings.skill_epochs)
+        source = task.skills_from
+        dataset = ArtifactSpec(
+            kind="dataset", params=dataset_params(source, settings.dataset_episodes, settings.seed),
+            resolver=lambda store, deps: collect_dataset(source, settings.dataset_episodes, seed=settings.seed,
+                                                         workers=settings.dataset_workers, store=store),
+        )
+        model = ArtifactSpec(
+            kind="skill-model", params={"model": "reskill", "config": dataclasses.asdict(skills)},
+            deps={"dataset": dataset},
+            resolver=lambda store, deps: build_skill_model(deps["dataset"], skills, store=store)[0],
+        )
+        return {"dataset": dataset, "skill_model": model}
+
+    def build_agent(self, task, config: ReSkillTrialConfig, seed, artifacts, env_fn):
+        from reskill_bench.skills.build import MODEL_FILE
+        from reskill_bench.skills.model import load_skill_model
+
+        model = load_skill_model(Path(artifacts["skill_model"]) / MODEL_FILE)
+        if model.state_dim != task.skill_state_dim:
+            raise UserError(f"skill model has state dim {model.state_dim}, task {task.name} needs "
+                            f"{task.skill_state_dim}")
+        return make_reskill_agent(env_fn, model, config.agent, seed)
+
+
+class ReSkillNoResidual(ReSkill):
+    name = "reskill-no-residual"
+    description = "ReSkill ablation: no residual policy (w = 0 throughout)"
+    fixed = METHOD_OVERRIDES["reskill-no-residual"]
+
+
+class ReSkillNoPrior(ReSkill):
+    name = "reskill-no-prior"
+    description = "ReSkill ablation: the high level acts in z directly (no flow prior)"
+    fixed = METHOD_OVERRIDES["reskill-no-prior"]
+
+
+def _text(value: Any) -> str:
+    """Settings arrive parsed from YAML; the agent and skill configs type them from strings."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return ",".join(str(v) for v in value)
+    return str(value)
