@@ -53,6 +53,20 @@ class ArtifactSpec:
     #: for artifacts with a store recipe of their own (datasets, skill models): ``resolver(store, deps)``
     #: returns the built path, building through that recipe, so `collect`/`train-skills` and trials share it
     resolver: Callable[[Any, Mapping[str, Path]], Path] | None = field(default=None, compare=False, repr=False)
+    #: ``probe(store)`` -> whether the artifact is already built (for ``sweep --dry-run``); default: the
+    #: store's key of (kind, key_params())
+    probe: Callable[[Any], bool] | None = field(default=None, compare=False, repr=False)
+
+    def identity(self) -> str:
+        """Equal for artifacts that are the same build (used to build each once per sweep)."""
+        import json
+
+        return json.dumps({"kind": self.kind, **self.key_params()}, sort_keys=True, default=str)
+
+    def exists(self, store) -> bool:
+        if self.probe is not None:
+            return bool(self.probe(store))
+        return store.exists(self.kind, store.key(self.kind, self.key_params()))
 
     def key_params(self) -> dict[str, Any]:
         """What the store hashes: own params plus the identity of every dependency."""

@@ -66,15 +66,18 @@ class ReSkill(Method):
         if settings.skill_epochs is not None:
             skills = dataclasses.replace(skills, epochs=settings.skill_epochs)
         source = task.skills_from
+        data_params = dataset_params(source, settings.dataset_episodes, settings.seed)
         dataset = ArtifactSpec(
-            kind="dataset", params=dataset_params(source, settings.dataset_episodes, settings.seed),
+            kind="dataset", params=data_params,
             resolver=lambda store, deps: collect_dataset(source, settings.dataset_episodes, seed=settings.seed,
                                                          workers=settings.dataset_workers, store=store),
+            probe=lambda store: _dataset_file(store, data_params) is not None,
         )
         model = ArtifactSpec(
             kind="skill-model", params={"model": "reskill", "config": dataclasses.asdict(skills)},
             deps={"dataset": dataset},
             resolver=lambda store, deps: build_skill_model(deps["dataset"], skills, store=store)[0],
+            probe=lambda store: _skill_model_exists(store, data_params, skills),
         )
         return {"dataset": dataset, "skill_model": model}
 
@@ -99,6 +102,24 @@ class ReSkillNoPrior(ReSkill):
     name = "reskill-no-prior"
     description = "ReSkill ablation: the high level acts in z directly (no flow prior)"
     fixed = METHOD_OVERRIDES["reskill-no-prior"]
+
+
+def _dataset_file(store, params) -> Path | None:
+    from reskill_bench.data.collect import DATASET_KIND, RECIPE_VERSION
+    from reskill_bench.data.dataset import DATA_FILE
+
+    key = store.key(DATASET_KIND, params, RECIPE_VERSION)
+    return store.path(DATASET_KIND, key) / DATA_FILE if store.exists(DATASET_KIND, key) else None
+
+
+def _skill_model_exists(store, data_params, skills: SkillConfig) -> bool:
+    from reskill_bench.skills import build
+
+    data = _dataset_file(store, data_params)
+    if data is None:
+        return False
+    params = build.artifact_params("reskill", build.dataset_hash(data), skills)
+    return store.exists(build.KIND, store.key(build.KIND, params, build.RECIPE_VERSION))
 
 
 def _text(value: Any) -> str:

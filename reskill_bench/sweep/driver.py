@@ -1,0 +1,312 @@
+"""Running a sweep on Ray: artifacts first (each built once), then the trials, resumably.
+
+Local by default (an embedded Ray started for the sweep and stopped after it); ``address`` runs on an
+existing cluster (``ray start --head``). On several nodes the results directory and the artifact cache
+(``$RESKILL_BENCH_CACHE``) must be on storage every node sees: workers write there directly.
+
+What a re-run does, trial by trial: a complete trial whose config hash is unchanged is skipped; one whose
+config changed is moved to ``superseded/`` (nothing is deleted) and runs afresh; an incomplete one resumes
+from its checkpoint. A trial that raises, or whose worker process dies, is run again up to
+``resources.max_retries`` times (resuming from its checkpoint), then recorded as failed with its error.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from reskill_bench.io import atomic_write_json, atomic_write_text, read_json
+from reskill_bench.methods import ArtifactSpec
+from reskill_bench.runner import RunDir, default_cache_dir
+from reskill_bench.sweep.spec import SweepSpec, Trial, expand, trial_artifacts
+
+
+@dataclass
+class SweepResult:
+    """What a sweep invocation did."""
+
+    total: int
+    skipped: list[str] = field(default_factory=list)  # complete before this run
+    completed: list[str] = field(default_factory=list)
+    failed: dict[str, str] = field(default_factory=dict)
+    superseded: list[str] = field(default_factory=list)
+    artifacts_built: int = 0
+
+    @property
+    def ok(self) -> bool:
+        return not self.failed
+
+
+# -------------------------------------------------------------------------------------------------
+# Planning (no Ray needed)
+# -------------------------------------------------------------------------------------------------
+def classify(trials: list[Trial], out_dir: Path) -> dict[str, list[Trial]]:
+    """Split trials into complete / stale (other config on disk) / pending (new or partial)."""
+    groups: dict[str, list[Trial]] = {"complete": [], "stale": [], "pending": []}
+    for t in trials:
+        run = RunDir(out_dir / t.run_path)
+        old_hash = None
+        if run.config.exists():
+            try:
+                old_hash = read_json(run.config).get("hash")
+            except (OSError, ValueError):
+                old_hash = "unreadable"
+        if old_hash is not None and old_hash != t.config_hash:
+            groups["stale"].append(t)
+        elif old_hash == t.config_hash and run.status() == "complete":
+            groups["complete"].append(t)
+        else:
+            groups["pending"].append(t)
+    return groups
+
+
+def artifact_levels(trials: list[Trial]) -> tuple[list[list[ArtifactSpec]], dict[str, list[str]]]:
+    """Every distinct artifact the trials need, grouped so each level depends only on earlier ones,
+    and which trials need each (by identity)."""
+    specs: dict[str, ArtifactSpec] = {}
+    depth: dict[str, int] = {}
+    users: dict[str, list[str]] = {}
+
+    def visit(spec: ArtifactSpec) -> int:
+        ident = spec.identity()
+        if ident not in depth:
+            depth[ident] = 1 + max((visit(d) for d in spec.deps.values()), default=-1)
+            specs[ident] = spec
+        return depth[ident]
+
+    for t in trials:
+        for spec in trial_artifacts(t).values():
+            visit(spec)
+            users.setdefault(spec.identity(), []).append(str(t.run_path))
+    levels: list[list[ArtifactSpec]] = [[] for _ in range(max(depth.values(), default=-1) + 1)]
+    for ident, d in depth.items():
+        levels[d].append(specs[ident])
+    return levels, users
+
+
+def describe(spec: SweepSpec, out_dir: Path, store) -> str:
+    """The dry-run listing: every trial with its state, every artifact with whether it exists."""
+    trials = expand(spec)
+    groups = classify(trials, out_dir)
+    state = {str(t.run_path): name for name, ts in groups.items() for t in ts}
+    lines = [f"sweep {spec.name}: {len(trials)} trials ({len(spec.tasks)} tasks x {len(spec.methods)} methods x "
+             f"{len(spec.seed_list())} seeds), {spec.budget.env_steps} env steps each -> {out_dir}"]
+    for t in trials:
+        run = out_dir / t.run_path
+        s = state[str(t.run_path)]
+        if s == "pending" and RunDir(run).config.exists():
+            s = "resume"
+        lines.append(f"  [{s:<8}] {t.task:<22} {t.label:<22} seed {t.seed:<3} config {t.config_hash}")
+    levels, users = artifact_levels(trials)
+    n = sum(len(level) for level in levels)
+    lines.append(f"artifacts: {n}")
+    for level in levels:
+        for a in level:
+            mark = "exists" if a.exists(store) else "missing"
+            source = a.params.get("task") or ""
+            lines.append(f"  [{mark:<7}] {a.kind:<12} {source:<22} needed by {len(users[a.identity()])} trials")
+    return "\n".join(lines)
+
+
+# -------------------------------------------------------------------------------------------------
+# Ray tasks (run in worker processes)
+# -------------------------------------------------------------------------------------------------
+def _build_artifact(spec: ArtifactSpec, cache_dir: str) -> str:
+    os.environ["RESKILL_BENCH_CACHE"] = cache_dir
+    from reskill_bench.runner import resolve_artifacts
+    from reskill_bench.store import ArtifactStore
+
+    return str(resolve_artifacts({"a": spec}, ArtifactStore(Path(cache_dir)))["a"])
+
+
+def _run_trial(config_json: str, run_dir: str, cache_dir: str, threads: int) -> dict[str, Any]:
+    os.environ["RESKILL_BENCH_CACHE"] = cache_dir
+    os.environ["OMP_NUM_THREADS"] = str(threads)
+    from reskill_bench.runner import TrialConfig, run_trial
+    from reskill_bench.store import ArtifactStore
+
+    Path(run_dir).mkdir(parents=True, exist_ok=True)
+    atomic_write_text(Path(run_dir) / ".worker.pid", f"{os.getpid()}\n")
+    trial = TrialConfig.model_validate_json(config_json)
+    return run_trial(trial, run_dir, store=ArtifactStore(Path(cache_dir)), progress=False, torch_threads=threads)
+
+
+# -------------------------------------------------------------------------------------------------
+# The driver
+# -------------------------------------------------------------------------------------------------
+def _start_ray(address: str | None, threads: int):
+    import ray
+
+    if ray.is_initialized():
+        return ray, False
+    env = {"OMP_NUM_THREADS": str(threads), "TOKENIZERS_PARALLELISM": "false"}
+    kwargs: dict[str, Any] = dict(include_dashboard=False, log_to_driver=False, logging_level="ERROR",
+                                  runtime_env={"env_vars": env})
+    if address:
+        ray.init(address=address, **kwargs)
+    else:
+        ray.init(num_cpus=os.cpu_count() or 1, **kwargs)
+    return ray, True
+
+
+def _error_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[-1] if text else ''}"[:300]
+
+
+def run_sweep(spec: SweepSpec, out_dir: str | os.PathLike, *, address: str | None = None,
+              parallel: int | None = None, cache_dir: Path | None = None, progress: bool = True,
+              spec_text: str | None = None, log: Callable[[str], None] | None = None) -> SweepResult:
+    """Run every trial of ``spec`` that is not complete yet; see the module docstring."""
+    from tqdm import tqdm
+
+    from reskill_bench.store import ArtifactStore
+
+    log = log or (lambda msg: print(msg, file=sys.stderr))
+    out_dir = Path(out_dir).resolve()
+    cache = Path(cache_dir or default_cache_dir()).resolve()
+    trials = expand(spec)
+    groups = classify(trials, out_dir)
+    result = SweepResult(total=len(trials), skipped=[str(t.run_path) for t in groups["complete"]])
+    out_dir.mkdir(parents=True, exist_ok=True)
+    _write_spec(out_dir, spec, spec_text)
+    for t in groups["stale"]:  # a changed config: keep the old run, out of the way
+        src = out_dir / t.run_path
+        dst = out_dir / "superseded" / t.run_path.parent / f"{t.run_path.name}-{time.strftime('%Y%m%dT%H%M%S')}"
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(str(src), str(dst))
+        result.superseded.append(str(t.run_path))
+    pending = groups["pending"] + groups["stale"]
+    if result.skipped:
+        log(f"{len(result.skipped)} of {len(trials)} trials already complete: not run again")
+    if not pending:
+        return result
+
+    threads = spec.resources.cpus_per_trial
+    ray, started = _start_ray(address, threads)
+    store = ArtifactStore(cache)
+    try:
+        failed_artifacts = _build_artifacts(ray, pending, store, cache, result, log)
+        _run_trials(ray, spec, pending, out_dir, cache, parallel, threads, result, failed_artifacts, progress,
+                    log, tqdm)
+    except KeyboardInterrupt:
+        log("interrupted: running trials stopped; completed trials are kept, the rest resume on the next run")
+        raise
+    finally:
+        if started:
+            ray.shutdown()
+    return result
+
+
+def _build_artifacts(ray, trials, store, cache: Path, result: SweepResult, log) -> dict[str, str]:
+    """Build the missing artifacts level by level, independent ones in parallel. Returns the run paths of
+    trials whose artifacts failed, with the error."""
+    levels, users = artifact_levels(trials)
+    remote = ray.remote(max_retries=0)(_build_artifact)
+    failed: dict[str, str] = {}
+    for level in levels:
+        missing = [a for a in level if not a.exists(store)]
+        if not missing:
+            continue
+        log(f"building {len(missing)} artifact(s): " + ", ".join(f"{a.kind}({a.params.get('task', '')})"
+                                                                  for a in missing))
+        refs = {remote.options(num_cpus=1).remote(a, str(cache)): a for a in missing}
+        for ref, a in refs.items():
+            try:
+                ray.get(ref)
+                result.artifacts_built += 1
+            except Exception as exc:  # noqa: BLE001  (a failed build fails its trials, not the sweep)
+                msg = f"artifact {a.kind} failed: {_error_line(exc)}"
+                log(msg)
+                for run_path in users[a.identity()]:
+                    failed[run_path] = msg
+    return failed
+
+
+def _run_trials(ray, spec, pending, out_dir, cache, parallel, threads, result, failed_artifacts, progress, log,
+                tqdm) -> None:
+    cluster_cpus = int(ray.cluster_resources().get("CPU", 1))
+    limit = max(1, cluster_cpus // threads)  # one trial per `cpus_per_trial` CPUs
+    if parallel:
+        limit = min(limit, parallel)
+    remote = ray.remote(max_retries=0)(_run_trial)
+    queue = []
+    for t in pending:
+        key = str(t.run_path)
+        if key in failed_artifacts:
+            _record_failure(out_dir / t.run_path, t, failed_artifacts[key], attempts=0)
+            result.failed[key] = failed_artifacts[key]
+        else:
+            queue.append(t)
+    attempts: dict[str, int] = {}
+    running: dict[Any, Trial] = {}
+    bar = tqdm(total=len(queue), unit="trial", disable=not progress, dynamic_ncols=True, desc=f"sweep {spec.name}")
+
+    def submit(t: Trial) -> None:
+        attempts[str(t.run_path)] = attempts.get(str(t.run_path), 0) + 1
+        ref = remote.options(num_cpus=threads).remote(t.config.model_dump_json(), str(out_dir / t.run_path),
+                                                      str(cache), threads)
+        running[ref] = t
+
+    def status() -> None:
+        bar.set_postfix(running=len(running), done=len(result.completed), failed=len(result.failed))
+
+    try:
+        while queue or running:
+            while queue and len(running) < limit:
+                submit(queue.pop(0))
+            status()
+            ready, _ = ray.wait(list(running), num_returns=1)
+            ref = ready[0]
+            t = running.pop(ref)
+            key = str(t.run_path)
+            try:
+                ray.get(ref)
+                result.completed.append(key)
+                bar.update(1)
+            except Exception as exc:  # noqa: BLE001  (trial errors and dead workers alike)
+                if attempts[key] <= spec.resources.max_retries:
+                    log(f"{key}: attempt {attempts[key]} failed ({_error_line(exc)}); retrying from its checkpoint")
+                    queue.insert(0, t)
+                else:
+                    msg = _error_line(exc)
+                    _record_failure(out_dir / t.run_path, t, msg, attempts[key], exc)
+                    result.failed[key] = msg
+                    log(f"{key}: failed after {attempts[key]} attempts: {msg}")
+                    bar.update(1)
+            status()
+    except KeyboardInterrupt:
+        for ref in running:
+            ray.cancel(ref, force=True)
+        raise
+    finally:
+        bar.close()
+
+
+def _record_failure(run_dir: Path, t: Trial, message: str, attempts: int, exc: BaseException | None = None):
+    """A failed trial's summary and traceback, without touching its metrics or checkpoint."""
+    run = RunDir(run_dir)
+    run.path.mkdir(parents=True, exist_ok=True)
+    if exc is not None and not (run.error.exists() and run.error.stat().st_mtime > time.time() - 60):
+        atomic_write_text(run.error, "".join(traceback.format_exception(exc)))
+    atomic_write_json(run.summary, {"status": "failed", "error": message, "attempts": attempts,
+                                    "config_hash": t.config_hash})
+
+
+def _write_spec(out_dir: Path, spec: SweepSpec, spec_text: str | None) -> None:
+    """``sweep.yaml``: the resolved spec (a previous, different one is kept beside it)."""
+    resolved = yaml.safe_dump(json.loads(spec.model_dump_json()), sort_keys=False)
+    target = out_dir / "sweep.yaml"
+    if target.exists() and target.read_text() != resolved:
+        shutil.copy(target, out_dir / f"sweep.{time.strftime('%Y%m%dT%H%M%S')}.yaml")
+    atomic_write_text(target, resolved)

@@ -1,0 +1,1 @@
+"""The shipped sweep specs (YAML), installed as ``reskill_bench.sweep_specs``."""
