@@ -20,6 +20,7 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--repeats", type=int, default=1, help="alternate the worker counts this many times; best run each")
     p.add_argument("--extrapolate", type=int, default=40_000, help="episodes to extrapolate to")
     p.add_argument("--json", action="store_true", help="print the figures as JSON too")
     args = p.parse_args()
@@ -27,10 +28,10 @@ def main() -> None:
 
     from reskill_bench.data.collect import throughput_benchmark
 
-    res = throughput_benchmark(args.task, args.episodes, tuple(args.workers), seed=args.seed)
-    best = max(res["runs"], key=lambda r: r["eps_per_s"])
-    hours = args.extrapolate / best["eps_per_s"] / 3600
-    print(f"{args.extrapolate} episodes at {best['eps_per_s']:.1f} episodes/s ({best['workers']} workers): "
+    res = throughput_benchmark(args.task, args.episodes, tuple(args.workers), seed=args.seed, repeats=args.repeats)
+    w = max(res["best"], key=res["best"].get)
+    hours = args.extrapolate / res["best"][w] / 3600
+    print(f"{args.extrapolate} episodes at {res['best'][w]:.1f} episodes/s ({w} workers): "
           f"{hours * 60:.0f} min ({hours:.2f} h)")
     if args.json:
         print(json.dumps({**res, "extrapolated_hours": hours}, indent=2))

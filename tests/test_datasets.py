@@ -104,7 +104,7 @@ def _wait_for_chunk(partial: Path, proc: subprocess.Popen, timeout: float = 120.
 def test_interrupted_collection_leaves_no_dataset_and_resumes(how, reference, tmp_path):
     out = tmp_path / "int.hdf5"
     partial = Path(f"{out}.partial")
-    proc = _cli("collect", TASK, "--episodes", "24", "--seed", "3", "--workers", "1", "--out", str(out))
+    proc = _cli("collect", TASK, "--episodes", "24", "--seed", "3", "--workers", "2", "--out", str(out))
     _wait_for_chunk(partial, proc)
     if how == "kill -9":
         proc.kill()

@@ -27,6 +27,7 @@ import fcntl
 import json
 import math
 import multiprocessing as mp
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 import os
 import shutil
 import sys
@@ -109,11 +110,25 @@ def _chunk_path(partial: Path, c: int) -> Path:
     return partial / f"chunk-{c:06d}.npz"
 
 
-def _worker_init() -> None:
+def _worker_init(parent_pid: int) -> None:
     # Ctrl-C reaches the whole process group: let the parent handle it (and stop the pool) alone.
     import signal
+    import threading
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch_parent() -> None:
+        # If the parent is killed (kill -9 runs no cleanup), exit instead of idling forever as an orphan.
+        while True:
+            time.sleep(1.0)
+            try:
+                os.kill(parent_pid, 0)
+            except ProcessLookupError:
+                os._exit(1)
+            except PermissionError:
+                pass
+
+    threading.Thread(target=watch_parent, daemon=True).start()
 
 
 def _run_chunk(job: tuple[dict, str, int, int]) -> tuple[int, int]:
@@ -293,22 +308,31 @@ def _collect_chunks(params: dict, partial: Path, workers: int, progress: bool) -
         else:
             ctx = mp.get_context("forkserver")
             ctx.set_forkserver_preload(["reskill_bench.data.collect", "reskill_bench.tasks.fetch.tasks"])
-            with ctx.Pool(workers, initializer=_worker_init) as pool:
+            # ProcessPoolExecutor, not Pool: a worker that dies (OOM, kill -9) raises BrokenProcessPool
+            # here instead of hanging the collection forever.
+            pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
+                                       initargs=(os.getpid(),))
+            try:
                 pending: dict[int, Any] = {}
                 while prefix()[1] < n:
                     while len(pending) < 2 * workers and (want_more() or not pending):
                         c = lowest_missing()
-                        pending[c] = pool.apply_async(_run_chunk, (job(c),))
+                        pending[c] = pool.submit(_run_chunk, job(c))
                         in_flight.add(c)
-                    finished = [c for c, r in pending.items() if r.ready()]
-                    if not finished:
-                        time.sleep(0.005)
-                        continue
-                    for c in finished:
-                        result = pending.pop(c).get()
+                    finished, _ = wait(pending.values(), return_when=FIRST_COMPLETED)
+                    for c in [c for c, f in pending.items() if f in finished]:
+                        result = pending.pop(c).result()
                         in_flight.discard(c)
                         finish(*result)
-                pool.terminate()  # chunks past the prefix are not needed
+            finally:
+                # Chunks past the prefix are not needed, and on Ctrl-C nothing is: stop the workers now
+                # (every chunk already on disk is complete; a half-done one is simply redone).
+                procs = list(getattr(pool, "_processes", {}).values())
+                pool.shutdown(wait=False, cancel_futures=True)
+                for proc in procs:
+                    proc.terminate()
+                for proc in procs:
+                    proc.join(timeout=5)
     finally:
         bar.close()
     c, kept = prefix()
@@ -425,28 +449,35 @@ def throughput_benchmark(
     episodes: int = 1000,
     workers: tuple[int, ...] = (1, 2),
     seed: int = 0,
+    repeats: int = 1,
     root: str | os.PathLike | None = None,
     log: Callable[[str], None] = print,
 ) -> dict[str, Any]:
     """Collect the same dataset with each worker count, side by side in one run, and report episodes/s.
 
     Each run writes into a fresh temporary directory (nothing is reused between them); the figures are
-    kept episodes per second over the whole collection, start-up and the final file included. Returns
-    ``{"runs": [{"workers", "seconds", "eps_per_s", "steps_per_s"}, ...], "ratio": eps(last)/eps(first)}``.
+    kept episodes per second over the whole collection, start-up and the final file included. With
+    ``repeats > 1`` the worker counts alternate and each keeps its best run (on a shared machine the best
+    run is the one least disturbed by other load). Returns ``{"runs": [...every run...], "best": {workers:
+    eps_per_s}, "ratio": best(last) / best(first)}``.
     """
     import tempfile
 
     runs = []
     with tempfile.TemporaryDirectory(dir=root) as tmp:
-        for w in workers:
-            out = Path(tmp) / f"w{w}.hdf5"
-            t0 = time.perf_counter()
-            collect_dataset(task, episodes, seed=seed, workers=w, out=out, progress=False)
-            dt = time.perf_counter() - t0
-            steps = load_dataset(out).total_steps
-            runs.append({"workers": w, "seconds": dt, "eps_per_s": episodes / dt, "steps_per_s": steps / dt})
-            log(f"{task}: {episodes} episodes, {w} worker(s): {dt:.1f} s, {episodes / dt:.1f} episodes/s, "
-                f"{steps / dt:.0f} env steps/s")
-    ratio = runs[-1]["eps_per_s"] / runs[0]["eps_per_s"]
+        for r in range(repeats):
+            order = workers if r % 2 == 0 else tuple(reversed(workers))
+            for w in order:
+                out = Path(tmp) / f"w{w}-{r}.hdf5"
+                t0 = time.perf_counter()
+                collect_dataset(task, episodes, seed=seed, workers=w, out=out, progress=False)
+                dt = time.perf_counter() - t0
+                steps = load_dataset(out).total_steps
+                out.unlink()
+                runs.append({"workers": w, "seconds": dt, "eps_per_s": episodes / dt, "steps_per_s": steps / dt})
+                log(f"{task}: {episodes} episodes, {w} worker(s): {dt:.1f} s, {episodes / dt:.1f} episodes/s, "
+                    f"{steps / dt:.0f} env steps/s")
+    best = {w: max(r["eps_per_s"] for r in runs if r["workers"] == w) for w in workers}
+    ratio = best[workers[-1]] / best[workers[0]]
     log(f"speed-up {workers[-1]} vs {workers[0]} worker(s): {ratio:.2f}x")
-    return {"task": task, "episodes": episodes, "runs": runs, "ratio": ratio}
+    return {"task": task, "episodes": episodes, "runs": runs, "best": best, "ratio": ratio}
