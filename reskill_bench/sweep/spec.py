@@ -141,7 +141,9 @@ def load_spec(name: str | Path) -> tuple[SweepSpec, Path]:
 
 
 def _describe(exc: pydantic.ValidationError) -> str:
-    err = exc.errors()[0]
+    errors = exc.errors()
+    # A misspelt key also makes the real one "missing": name the misspelling, it is the cause.
+    err = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
     loc = ".".join(str(p) for p in err["loc"] if p not in ("MethodEntry", "ArtifactsEntry", "str", "int",
                                                              "list[int]", "function-after"))
     if err["type"] == "extra_forbidden":
