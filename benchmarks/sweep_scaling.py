@@ -1,0 +1,60 @@
+"""Parallel efficiency of sweeps: the throughput of small trials at 1 against 2 concurrent trials.
+
+One local Ray session (its start-up is excluded), the same four small PPO trials on Slippery Push run
+once with --parallel 1 and once with --parallel 2, in interleaved order; prints trials/s of each and
+the ratio (target >= 1.7x on a 2-core machine).
+
+    python benchmarks/sweep_scaling.py [--trials 4] [--steps 3000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import ray
+
+from reskill_bench.sweep.driver import run_sweep
+from reskill_bench.sweep.spec import SweepSpec
+
+
+def spec(name: str, trials: int, steps: int) -> SweepSpec:
+    return SweepSpec.model_validate({
+        "name": name, "tasks": ["fetch-slippery-push"], "seeds": trials,
+        "methods": {"ppo": {"set": {"n_steps": 500, "batch_size": 100, "n_epochs": 4, "net_arch": [64, 64]}}},
+        "budget": {"env_steps": steps, "eval_every": steps, "eval_episodes": 5},
+        "resources": {"cpus_per_trial": 1, "max_retries": 0},
+    })
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--trials", type=int, default=4)
+    p.add_argument("--steps", type=int, default=3000)
+    p.add_argument("--rounds", type=int, default=1)
+    args = p.parse_args()
+    ray.init(num_cpus=os.cpu_count(), include_dashboard=False, log_to_driver=False, logging_level="ERROR",
+             runtime_env={"env_vars": {"OMP_NUM_THREADS": "1"}})
+    rates: dict[int, list[float]] = {1: [], 2: []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(args.rounds):
+            for k in (1, 2):
+                out = Path(tmp) / f"p{k}-r{r}"
+                t0 = time.perf_counter()
+                result = run_sweep(spec(f"p{k}", args.trials, args.steps), out, parallel=k, progress=False,
+                                   log=lambda m: None)
+                dt = time.perf_counter() - t0
+                assert len(result.completed) == args.trials and not result.failed
+                rates[k].append(args.trials / dt)
+                print(f"parallel {k}: {args.trials} trials in {dt:.1f} s -> {args.trials / dt:.3f} trials/s")
+    ray.shutdown()
+    best = {k: max(v) for k, v in rates.items()}
+    print(f"throughput ratio 2 vs 1 concurrent trials: {best[2] / best[1]:.2f}x "
+          f"({os.cpu_count()} CPUs, Ray start-up excluded)")
+
+
+if __name__ == "__main__":
+    main()
