@@ -213,7 +213,7 @@ def test_config_overrides():
 def test_skills_eval_cli(trained, tmp_path, capsys):
     model, _ = trained
     path = save_skill_model(model, tmp_path / "m.pt")
-    assert main(["skills-eval", str(path), "--task", "fetch-slippery-push", "--samples", "3", "--json"]) == 0
+    assert main(["skills-eval", str(path), "--task", "fetch-slippery-push", "--samples", "3", "--skills-per-episode", "1", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     for source in ("prior", "isotropic"):
         s = out[source]
@@ -261,7 +261,9 @@ def test_train_skills_cli_trains_once_then_reuses(tmp_path, capsys, monkeypatch)
     assert (art / "model.pt").stat().st_mtime_ns == mtime
     # A held-out reconstruction figure comes from the dataset the checkpoint records.
     assert main(["skills-eval", str(art), "--task", "fetch-table-cleanup", "--samples", "2", "--json"]) == 0
-    heldout = json.loads(capsys.readouterr().out)["heldout"]
+    out = json.loads(capsys.readouterr().out)
+    assert out["skills_per_episode"] == 5 and 2 <= out["prior"]["executions"] <= 10  # a whole episode each
+    heldout = out["heldout"]
     assert heldout["windows"] > 0 and heldout["recon_mse"] > 0
     assert main(["train-skills", str(data), "--set", "bogus=1"]) == 2
     assert "bogus" in capsys.readouterr().err

@@ -18,12 +18,15 @@ EPILOG = """\
 examples:
   reskill-bench skills-eval ~/.cache/reskill-bench/skill-model/<key>/model.pt --task fetch-slippery-push
   reskill-bench skills-eval model.pt --task fetch-table-cleanup --samples 500 --threshold 0.02 --json
-  reskill-bench skills-eval model.pt --task fetch-slippery-push --skills-per-episode 5 --out eval.json
+  reskill-bench skills-eval model.pt --task fetch-slippery-push --skills-per-episode 1 --out eval.json
 
 A skill execution is meaningful when the task object moves more than --threshold metres (default 0.01)
-during its H steps. Skills are drawn from the model's state-conditioned flow prior and from N(0, I) at
-start states of the task (reset with seeds --seed, --seed+1, ...), and executed with the decoder in
-closed loop on the task's skill state. Fractions come with seeded bootstrap 95 % CIs.
+during its H steps. From each start state of the task (reset with seeds --seed, --seed+1, ...) skills are
+chained for a whole episode (or --skills-per-episode of them), z drawn afresh at every skill start from
+the model's state-conditioned flow prior and, separately, from N(0, I), each executed with the decoder in
+closed loop on the task's skill state. Fractions come with seeded bootstrap 95 % CIs (episodes resampled).
+Reset states alone (--skills-per-episode 1) are a harsh test: in the demonstrations too, the first skill
+of an episode mostly approaches the object without moving it.
 """
 
 
@@ -36,8 +39,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("model", metavar="MODEL", help="skill-model checkpoint (model.pt, or its artifact directory)")
     p.add_argument("--task", required=True, help="task whose start states are sampled (e.g. fetch-slippery-push)")
     p.add_argument("--samples", type=int, default=200, help="start states (episodes) per source (default 200)")
-    p.add_argument("--skills-per-episode", type=int, default=1,
-                   help="skills chained from each start state (default 1: start states only)")
+    p.add_argument("--skills-per-episode", type=int, default=None,
+                   help="skills chained from each start state (default: a whole episode, task horizon / H; "
+                        "1 tests reset states only)")
     p.add_argument("--threshold", type=float, default=0.01, help="object displacement in metres (default 0.01)")
     p.add_argument("--seed", type=int, default=0, help="first reset seed; also seeds z draws and bootstrap")
     p.add_argument("--object", default="object0", help="the task object whose motion is tested")
@@ -78,7 +82,7 @@ def _heldout_mse(model, dataset: str | None) -> dict[str, Any] | None:
             "actions_at_bounds": figures["at_bounds"]}
 
 
-def evaluate_skills(model_path: str, task: str, *, samples: int = 200, skills_per_episode: int = 1,
+def evaluate_skills(model_path: str, task: str, *, samples: int = 200, skills_per_episode: int | None = None,
                     threshold: float = 0.01, seed: int = 0, object_name: str = "object0",
                     dataset: str | None = None, progress: bool = True) -> dict[str, Any]:
     """The whole analysis as a JSON-ready dict (what the verb prints)."""
@@ -89,7 +93,7 @@ def evaluate_skills(model_path: str, task: str, *, samples: int = 200, skills_pe
 
     if samples < 1:
         raise UserError("--samples must be >= 1")
-    if skills_per_episode < 1:
+    if skills_per_episode is not None and skills_per_episode < 1:
         raise UserError("--skills-per-episode must be >= 1")
     if threshold <= 0:
         raise UserError("--threshold must be > 0")
@@ -98,6 +102,8 @@ def evaluate_skills(model_path: str, task: str, *, samples: int = 200, skills_pe
     if spec.skill_state_dim != model.state_dim or spec.action_dim != model.action_dim:
         raise UserError(f"task {task!r} has skill state {spec.skill_state_dim} / action {spec.action_dim}, "
                         f"the model expects {model.state_dim} / {model.action_dim}")
+    if skills_per_episode is None:  # what a fresh high-level policy executes in one episode
+        skills_per_episode = max(1, spec.horizon // model.horizon)
     env = spec.make()
     try:
         bar = tqdm(total=samples, desc=f"skills-eval {task}", disable=not progress, dynamic_ncols=True)
