@@ -182,3 +182,97 @@ class SB3SAC(Method):
         model = SAC("MlpPolicy", FlatGoalObs(env_fn()), seed=seed, device="cpu", verbose=0,
                     policy_kwargs={"net_arch": arch}, **kw)
         return SB3Agent(model, "sac")
+
+
+# -- SAC + HER -------------------------------------------------------------------------------------
+_HER_ARRAYS = ("actions", "rewards", "dones", "timeouts", "ep_start", "ep_length")
+
+
+class HERAgent(SB3Agent):
+    """SB3 SAC with a :class:`~stable_baselines3.HerReplayBuffer` on the goal-env dict observation.
+
+    Checkpoints hold the HER buffer's arrays (observations and next observations per key, actions, rewards,
+    dones, timeouts and the episode bookkeeping ``ep_start``/``ep_length``) as tensors, so a resumed run
+    relabels from the same experience. The training episode in progress at the checkpoint is not resumed
+    (the env state is not saved): its stored transitions are closed as a truncated episode (a timeout, so
+    they still bootstrap), exactly as SB3's ``truncate_last_trajectory`` does, and HER samples from it.
+    """
+
+    def act(self, obs: dict, deterministic: bool = True) -> np.ndarray:
+        action, _ = self.model.predict({k: obs[k] for k in ("observation", "achieved_goal", "desired_goal")},
+                                       deterministic=deterministic)
+        return action
+
+    def state_dict(self) -> dict[str, Any]:
+        state = super().state_dict()
+        buf = self.model.replay_buffer
+        n = buf.buffer_size if buf.full else buf.pos
+        t = lambda a: torch.from_numpy(np.ascontiguousarray(a[:n]))  # noqa: E731
+        state["log_ent_coef"] = self.model.log_ent_coef.detach().clone() if self.model.log_ent_coef is not None else None
+        state["her_buffer"] = {
+            "pos": buf.pos, "full": buf.full, "current_ep_start": torch.from_numpy(buf._current_ep_start.copy()),
+            "observations": {k: t(v) for k, v in buf.observations.items()},
+            "next_observations": {k: t(v) for k, v in buf.next_observations.items()},
+            **{k: t(getattr(buf, k)) for k in _HER_ARRAYS},
+        }
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if "her_buffer" not in state:
+            raise ValueError("checkpoint has no HER replay buffer: it was not written by the sac-her method")
+        super().load_state_dict(state)
+        if state["log_ent_coef"] is not None:
+            with torch.no_grad():
+                self.model.log_ent_coef.copy_(state["log_ent_coef"])
+        buf, saved = self.model.replay_buffer, state["her_buffer"]
+        for key in ("observations", "next_observations"):
+            for k, v in saved[key].items():
+                getattr(buf, key)[k][: len(v)] = v.numpy()
+        for k in _HER_ARRAYS:
+            arr = saved[k].numpy()
+            getattr(buf, k)[: len(arr)] = arr
+        buf.pos, buf.full = int(saved["pos"]), bool(saved["full"])
+        buf._current_ep_start = saved["current_ep_start"].numpy().copy()
+        # The episode in progress at the checkpoint restarts: close its transitions as a truncated episode.
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            buf.truncate_last_trajectory()
+
+
+@dataclass
+class SACHERConfig(SACConfig):
+    """SB3 SAC + HER: the SAC values above, plus HER's relabelling (4 sampled goals, the 'future' strategy)."""
+
+    n_sampled_goal: int = 4
+    goal_selection_strategy: str = "future"  # future | final | episode
+
+
+class SB3SACHER(Method):
+    name = "sac-her"
+    description = "SAC + hindsight experience replay (SB3 HerReplayBuffer) on the goal-env dict observation"
+    config_class = SACHERConfig
+
+    def build_agent(self, task, config: SACHERConfig, seed, artifacts, env_fn):
+        from stable_baselines3 import HerReplayBuffer
+
+        from reskill_bench.errors import unknown_name
+
+        if config.goal_selection_strategy not in ("future", "final", "episode"):
+            raise unknown_name("goal_selection_strategy", config.goal_selection_strategy,
+                               ("future", "final", "episode"))
+        kw = asdict(config)
+        arch = kw.pop("net_arch")
+        her = {"n_sampled_goal": kw.pop("n_sampled_goal"),
+               "goal_selection_strategy": kw.pop("goal_selection_strategy")}
+        env = env_fn()
+        # HER relabels through env.compute_reward(achieved, desired, info) (vectorised in every task) and
+        # only needs the goal keys; extra dict keys a task might add are dropped.
+        keys = ("observation", "achieved_goal", "desired_goal")
+        if set(env.observation_space.spaces) != set(keys):
+            env = gym.wrappers.FilterObservation(env, list(keys))
+        model = SAC("MultiInputPolicy", env, seed=seed, device="cpu", verbose=0,
+                    replay_buffer_class=HerReplayBuffer, replay_buffer_kwargs=her,
+                    policy_kwargs={"net_arch": arch}, **kw)
+        return HERAgent(model, "sac-her")
