@@ -42,14 +42,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from reskill_bench.data.collect import collect_dataset
-    from reskill_bench.data.dataset import load_dataset
+    from reskill_bench.data.dataset import read_metadata
     from reskill_bench.store import ArtifactStore
 
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     store = ArtifactStore(args.cache) if args.out is None else None
     path = collect_dataset(args.task, args.episodes, seed=args.seed, workers=workers, noise=args.noise,
                            store=store, out=args.out, progress=not args.no_progress)
-    md = load_dataset(path).metadata
+    md = read_metadata(path)
     import sys
 
     print(f"{md['episodes']} episodes ({md['total_steps']} steps, success {md['success_rate']:.1%}, "

@@ -4,7 +4,9 @@
 ``windows_from_dataset`` cuts H-step (skill state, action) windows, split by episode.
 """
 
-from reskill_bench.data.dataset import Dataset, Episode, load_dataset, split_episodes, windows_from_dataset
+from reskill_bench.data.dataset import (
+    Dataset, Episode, load_dataset, read_metadata, split_episodes, windows_from_dataset,
+)
 from reskill_bench.data.windows import Windows
 
 
@@ -15,5 +17,5 @@ def collect_dataset(*args, **kwargs):
     return _collect(*args, **kwargs)
 
 
-__all__ = ["Dataset", "Episode", "Windows", "collect_dataset", "load_dataset", "split_episodes",
+__all__ = ["Dataset", "Episode", "Windows", "collect_dataset", "load_dataset", "read_metadata", "split_episodes",
            "windows_from_dataset"]

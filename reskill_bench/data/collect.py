@@ -24,7 +24,6 @@ aimed at the same destination is refused with a clear message.
 from __future__ import annotations
 
 import fcntl
-import json
 import math
 import multiprocessing as mp
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -39,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from reskill_bench import __version__
-from reskill_bench.data.dataset import DATA_FILE, Episode, load_dataset, write_dataset
+from reskill_bench.data.dataset import DATA_FILE, Episode, read_metadata, write_dataset
 from reskill_bench.errors import UserError
 from reskill_bench.store import ArtifactStore, canonical_json
 
@@ -429,7 +428,7 @@ def collect_dataset(
         raise UserError(f"--out {dest} is a directory; give a file path such as {dest / 'demos.hdf5'}")
     if dest.exists():
         try:
-            existing = load_dataset(dest).metadata.get("params_key")
+            existing = read_metadata(dest).get("params_key")
         except UserError as exc:
             raise UserError(f"--out {dest} already exists and is not a readable dataset ({exc}); remove it or "
                             f"choose another path") from None
@@ -472,7 +471,7 @@ def throughput_benchmark(
                 t0 = time.perf_counter()
                 collect_dataset(task, episodes, seed=seed, workers=w, out=out, progress=False)
                 dt = time.perf_counter() - t0
-                steps = load_dataset(out).total_steps
+                steps = read_metadata(out)["total_steps"]
                 out.unlink()
                 runs.append({"workers": w, "seconds": dt, "eps_per_s": episodes / dt, "steps_per_s": steps / dt})
                 log(f"{task}: {episodes} episodes, {w} worker(s): {dt:.1f} s, {episodes / dt:.1f} episodes/s, "

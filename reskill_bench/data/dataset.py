@@ -144,37 +144,70 @@ def resolve_dataset_path(path: str | os.PathLike) -> Path:
     return p
 
 
-def load_dataset(path: str | os.PathLike) -> Dataset:
-    """Load a dataset file (or a store artifact directory holding ``data.hdf5``).
-
-    A missing, truncated, corrupt or foreign file is a :class:`~reskill_bench.errors.UserError` with one
-    line that names the path (``reskill-bench`` prints it and exits with status 2).
-    """
-    p = resolve_dataset_path(path)
+def _open(p: Path) -> h5py.File:
     if not p.exists():
         hint = " (an interrupted collection leaves only a .partial directory)" if Path(
             f"{p}.partial").exists() else ""
         raise UserError(f"dataset not found: {p}{hint}")
     try:
-        with h5py.File(p, "r") as f:
-            if f.attrs.get("format") != FORMAT:
-                raise UserError(f"{p} is not a reskill-bench demonstration dataset (no format={FORMAT!r})")
+        f = h5py.File(p, "r")
+    except OSError as exc:
+        raise UserError(f"corrupt dataset file {p}: {str(exc).splitlines()[0]}") from None
+    if f.attrs.get("format") != FORMAT:
+        f.close()
+        raise UserError(f"{p} is not a reskill-bench demonstration dataset (no format={FORMAT!r})")
+    return f
+
+
+def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
+    """Only the dataset's metadata (fast: no episode is read). Same errors as :func:`load_dataset`."""
+    p = resolve_dataset_path(path)
+    try:
+        with _open(p) as f:
+            return json.loads(f.attrs["metadata"])
+    except UserError:
+        raise
+    except (OSError, KeyError, ValueError) as exc:
+        raise UserError(f"corrupt dataset file {p}: {type(exc).__name__}: {str(exc).splitlines()[0]}") from None
+
+
+_FIELDS = (("observation", b"observations/observation"), ("achieved_goal", b"observations/achieved_goal"),
+           ("desired_goal", b"observations/desired_goal"), ("actions", b"actions"), ("rewards", b"rewards"),
+           ("terminations", b"terminations"), ("truncations", b"truncations"), ("success", b"infos/success"),
+           ("phase", b"infos/phase"))
+
+
+def _read(fid, name: bytes) -> np.ndarray:
+    # h5py's low-level API: a third less time per dataset than f[name][()], which matters at 9 datasets
+    # per episode and tens of thousands of episodes (about 2 ms per episode in all).
+    d = h5py.h5d.open(fid, name)
+    out = np.empty(d.shape, dtype=d.dtype)
+    if out.size:
+        d.read(h5py.h5s.ALL, h5py.h5s.ALL, out)
+    return out
+
+
+def load_dataset(path: str | os.PathLike) -> Dataset:
+    """Load a dataset file (or a store artifact directory holding ``data.hdf5``) into memory.
+
+    A missing, truncated, corrupt or foreign file is a :class:`~reskill_bench.errors.UserError` with one
+    line that names the path (``reskill-bench`` prints it and exits with status 2). Loading costs about
+    2 ms per episode (HDF5's per-dataset overhead): ~20 s for 10,000 episodes.
+    """
+    p = resolve_dataset_path(path)
+    try:
+        with _open(p) as f:
             metadata = json.loads(f.attrs["metadata"])
             n = int(f.attrs["total_episodes"])
             episodes = []
             for i in range(n):
                 g = f[f"episode_{i}"]
-                o, info = g["observations"], g["infos"]
-                episodes.append(Episode(
-                    observation=o["observation"][()], achieved_goal=o["achieved_goal"][()],
-                    desired_goal=o["desired_goal"][()], actions=g["actions"][()], rewards=g["rewards"][()],
-                    terminations=g["terminations"][()], truncations=g["truncations"][()],
-                    success=info["success"][()], phase=info["phase"][()],
-                    attrs={k: _attr(v) for k, v in g.attrs.items()},
-                ))
+                prefix = f"episode_{i}/".encode()
+                arrays = {k: _read(f.id, prefix + name) for k, name in _FIELDS}
+                episodes.append(Episode(**arrays, attrs={k: _attr(v) for k, v in g.attrs.items()}))
     except UserError:
         raise
-    except (OSError, KeyError, ValueError, TypeError) as exc:
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
         raise UserError(f"corrupt dataset file {p}: {type(exc).__name__}: {str(exc).splitlines()[0]}") from None
     for ep in episodes:
         if ep.observation.shape[0] != len(ep) + 1:

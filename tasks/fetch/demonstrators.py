@@ -370,11 +370,10 @@ class HookDemonstrator(_ScriptedBase):
             raise ValueError("the hook demonstrator needs the 40-d hook observation (hook pose at 25..34)")
         grip, block, fingers = o[GRIP], o[OBJ], o[FINGERS]
         hook, yaw = o[HOOK_POS], float(o[HOOK_EULER][2])
-        table_z = hook[2] if self._grip_to_hook is None and self._phase == "approach" else None
         p = self._phase
         if p == "approach":
             gp = self._grasp_point(hook, yaw)
-            self._hook_rest_z = hook[2] if table_z is None else table_z
+            self._hook_rest_z = hook[2]  # the hook lies on the table here: its resting height
             above = gp + [0.0, 0.0, 0.06]
             if np.linalg.norm(grip[:2] - gp[:2]) < 0.012:
                 self._go("descend")
