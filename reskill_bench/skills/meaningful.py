@@ -82,6 +82,9 @@ class SkillRollouts:
             "meaningful": frac, "ci_low": lo, "ci_high": hi,
             "median_displacement_m": float(np.median(d)) if d.size else float("nan"),
             "actions_at_bounds": float((np.abs(acts) > 0.99).mean()) if acts.size else float("nan"),
+            # sensitivity of the ratio to the (unpublished) threshold
+            "meaningful_by_threshold": {f"{t:g}": float(np.mean(d > t)) if d.size else float("nan")
+                                        for t in (0.005, 0.01, 0.02, 0.05)},
         }
 
 
