@@ -382,7 +382,12 @@ def _collect_to(params: dict, dest: Path, partial: Path, workers: int, progress:
     lock = _lock(partial)
     try:
         _check_partial(partial, params)
-        chunks, kept = _collect_chunks(params, partial, workers, progress)
+        try:
+            chunks, kept = _collect_chunks(params, partial, workers, progress)
+        except KeyboardInterrupt:
+            print(f"collection interrupted: finished chunks are kept in {partial}; run the same command "
+                  f"again to resume", file=sys.stderr)
+            raise
         metadata = _assemble(params, partial, chunks, dest)
     finally:
         lock.close()
