@@ -1,0 +1,211 @@
+"""The report's plots (PNG and PDF, matplotlib's Agg backend), byte-reproducible.
+
+Reproducibility: fixed style, fonts and sizes (an ``rc_context``, so the user's matplotlibrc does not leak in),
+the seeded bootstrap for every band and error bar, and no timestamps in the files (PNG ``Software`` and PDF
+``CreationDate`` metadata removed).
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+
+from reskill_bench.analysis import stats
+from reskill_bench.analysis.curves import align
+from reskill_bench.analysis.report import ALL, LEVELS, Report, is_reskill
+from reskill_bench.io import atomic_write_bytes
+
+STYLE = {
+    "font.family": "DejaVu Sans",  # ships with matplotlib: the same glyphs on every machine
+    "font.size": 8,
+    "axes.titlesize": 9,
+    "axes.labelsize": 8,
+    "legend.fontsize": 7,
+    "xtick.labelsize": 7,
+    "ytick.labelsize": 7,
+    "figure.dpi": 100,
+    "savefig.dpi": 150,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "pdf.compression": 6,
+    "svg.hashsalt": "reskill-bench",
+    "path.simplify": True,
+}
+COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22",
+          "#17becf"]
+
+
+def _save(fig, base: Path) -> list[Path]:
+    """``base.png`` and ``base.pdf``, atomically, with no timestamp in either."""
+    out = []
+    for ext, meta in (("png", {"Software": None}), ("pdf", {"CreationDate": None, "Producer": None})):
+        buf = io.BytesIO()
+        fig.savefig(buf, format=ext, metadata=meta, bbox_inches="tight", pad_inches=0.05)
+        path = base.with_suffix(f".{ext}")
+        atomic_write_bytes(path, buf.getvalue())
+        out.append(path)
+    return out
+
+
+def _color(rep: Report, label: str) -> str:
+    return COLORS[list(rep.info.methods).index(label) % len(COLORS)]
+
+
+def success_curves(rep: Report, plt, reps: int, seed: int):
+    """One panel per task: each method's IQM success over the aligned grid, with its bootstrap 95 % band."""
+    tasks = rep.info.tasks
+    ncols = min(len(tasks), 2)
+    nrows = math.ceil(len(tasks) / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.0 * nrows), squeeze=False)
+    grid = rep.grid
+    for i, task in enumerate(tasks):
+        ax = axes[i // ncols][i % ncols]
+        for label in rep.info.methods:
+            runs = rep.complete(task, label)
+            if not runs:
+                continue
+            curves = np.stack([align(r.steps, r.success, grid) for r in runs])  # (runs, grid)
+            mid, lo, hi = (np.full(grid.size, np.nan) for _ in range(3))
+            for j in range(grid.size):
+                col = curves[:, j][~np.isnan(curves[:, j])]
+                if col.size:
+                    e = stats.iqm_ci([col], reps=reps, seed=seed)
+                    mid[j], lo[j], hi[j] = e.value, e.lo, e.hi
+            color = _color(rep, label)
+            ax.plot(grid, mid, color=color, lw=1.5, label=f"{label} (n={len(runs)})")
+            ax.fill_between(grid, lo, hi, color=color, alpha=0.2, lw=0)
+        ax.set_title(task)
+        ax.set_xlabel("env steps")
+        ax.set_ylabel("success rate (IQM, 95 % CI)")
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_xlim(grid[0], grid[-1])
+        ax.legend(loc="upper left", frameon=False)
+    for k in range(len(tasks), nrows * ncols):
+        axes[k // ncols][k % ncols].axis("off")
+    fig.tight_layout()
+    return fig
+
+
+def sample_efficiency(rep: Report, plt):
+    """Bars: median steps to 50 % and 80 % success over all tasks, with CIs; censored medians are drawn at
+    the budget, hatched and labelled 'not reached'."""
+    labels = list(rep.info.methods)
+    budget = float(rep.info.env_steps)
+    fig, ax = plt.subplots(figsize=(max(4.0, 0.9 * len(labels) + 1.5), 3.0))
+    width = 0.8 / len(LEVELS)
+    x = np.arange(len(labels))
+    for k, lv in enumerate(LEVELS):
+        pos = x - 0.4 + width * (k + 0.5)
+        for i, label in enumerate(labels):
+            c = rep.cell(ALL, label)
+            e = c.steps[lv]
+            if math.isnan(e.value):
+                continue
+            censored = math.isinf(e.value)
+            v = budget if censored else e.value
+            ax.bar(pos[i], v, width * 0.9, color=_color(rep, label), alpha=0.45 if k == 0 else 0.9,
+                   hatch="//" if censored else None, edgecolor="black", lw=0.5,
+                   label=f"{lv * 100:.0f} % success" if i == 0 else None)
+            if censored:
+                ax.text(pos[i], v, "not\nreached", ha="center", va="bottom", fontsize=6)
+            else:
+                lo, hi = e.lo, min(e.hi, budget * 1.05)
+                ax.errorbar(pos[i], v, yerr=[[v - lo], [hi - v]], color="black", lw=0.8, capsize=2)
+            kk, nn = c.reached[lv]
+            ax.text(pos[i], 0, f"{kk}/{nn}", ha="center", va="bottom", fontsize=6)
+    ax.set_xticks(x)
+    ax.set_xticklabels(labels, rotation=20, ha="right")
+    ax.set_ylabel("env steps to success level\n(median over runs, 95 % CI)")
+    ax.set_ylim(0, budget * 1.15)
+    ax.set_title(f"Sample efficiency, all tasks (bars hatched: not reached within {budget:.0f} steps)")
+    ax.legend(frameon=False, loc="upper left", ncols=len(LEVELS))
+    fig.tight_layout()
+    return fig
+
+
+def meaningful_skills(rep: Report, plt):
+    """Bars: the early-training meaningful-skill ratio per method that logs it (IQM over all runs, CI)."""
+    labels = [m for m in rep.info.methods if rep.cell(ALL, m).meaningful is not None]
+    if not labels:
+        return None
+    fig, ax = plt.subplots(figsize=(max(3.5, 0.9 * len(labels) + 1.5), 3.0))
+    for i, label in enumerate(labels):
+        e = rep.cell(ALL, label).meaningful
+        ax.bar(i, e.value, 0.6, color=_color(rep, label), edgecolor="black", lw=0.5)
+        ax.errorbar(i, e.value, yerr=[[e.value - e.lo], [e.hi - e.value]], color="black", lw=0.8, capsize=3)
+        ax.text(i, e.hi + 0.02, f"{e.value:.2f}", ha="center", va="bottom", fontsize=7)
+    ax.set_xticks(range(len(labels)))
+    ax.set_xticklabels(labels, rotation=20, ha="right")
+    ax.set_ylim(0, 1.1)
+    ax.set_ylabel("meaningful-skill ratio (IQM, 95 % CI)")
+    ax.set_title("Skills that move the object, early in training")
+    fig.tight_layout()
+    return fig
+
+
+def reskill_label(rep: Report) -> str | None:
+    """The row the probability-of-improvement plot is about: ``reskill`` if present, else the first
+    ReSkill row."""
+    if "reskill" in rep.info.methods:
+        return "reskill"
+    return next((m for m, b in rep.info.methods.items() if is_reskill(m, b)), None)
+
+
+def improvement(rep: Report, plt, reps: int, seed: int):
+    """P(ReSkill > other) on final success, averaged over tasks, with its CI, for each other method."""
+    me = reskill_label(rep)
+    others = [m for m in rep.info.methods if m != me]
+    if me is None or not others:
+        return None
+
+    def finals(label):
+        return [np.array([r.final_success for r in rep.complete(t, label)]) for t in rep.info.tasks]
+
+    fig, ax = plt.subplots(figsize=(4.5, 0.45 * len(others) + 1.2))
+    for i, other in enumerate(others):
+        e = stats.probability_of_improvement_ci(finals(me), finals(other), reps=reps, seed=seed)
+        if math.isnan(e.value):
+            continue
+        ax.plot([e.lo, e.hi], [i, i], color=_color(rep, other), lw=6, alpha=0.5, solid_capstyle="butt")
+        ax.plot([e.value], [i], "|", color="black", ms=10, mew=1.5)
+    ax.axvline(0.5, color="grey", ls="--", lw=0.8)
+    ax.set_yticks(range(len(others)))
+    ax.set_yticklabels(others)
+    ax.set_ylim(-0.6, len(others) - 0.4)
+    ax.set_xlim(0, 1)
+    ax.set_xlabel(f"P({me} > method), final success (95 % CI)")
+    ax.set_title("Probability of improvement")
+    fig.tight_layout()
+    return fig
+
+
+def write_plots(rep: Report, out: Path, *, reps: int = stats.DEFAULT_REPS,
+                seed: int = stats.DEFAULT_SEED) -> list[Path]:
+    """Every plot under ``out/plots`` as PNG and PDF; a plot with nothing to show is not written."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    pdir = Path(out) / "plots"
+    written: list[Path] = []
+    base = {k: v for k, v in matplotlib.rcParamsDefault.items() if k != "backend"}
+    with matplotlib.rc_context(rc={**base, **STYLE}):
+        for name, make in (("success_curves", lambda: success_curves(rep, plt, reps, seed)),
+                           ("sample_efficiency", lambda: sample_efficiency(rep, plt)),
+                           ("meaningful_skills", lambda: meaningful_skills(rep, plt)),
+                           ("probability_of_improvement", lambda: improvement(rep, plt, reps, seed))):
+            fig = make()
+            if fig is None:
+                continue
+            try:
+                written += _save(fig, pdir / name)
+            finally:
+                plt.close(fig)
+    return written
+
+
+__all__ = ["STYLE", "write_plots"]

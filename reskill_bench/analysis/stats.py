@@ -1,0 +1,257 @@
+"""The report's statistics: small pure functions over NumPy arrays, each doing one thing.
+
+The conventions follow rliable (Agarwal et al., NeurIPS 2021), written out here from the definitions:
+
+* Scores of one method come as a list with one 1-D array per task (the seeds of that task; tasks may have
+  different numbers of seeds when runs failed or are missing). The aggregate statistic is taken over all runs
+  of all tasks pooled, i.e. over the (seeds x tasks) matrix.
+* Confidence intervals are percentile intervals of a *stratified* bootstrap: each replicate resamples the seeds
+  of every task with replacement, within that task, so every task keeps its weight. The resampling uses a
+  ``numpy.random.Generator`` seeded with a fixed integer: the same inputs give the same interval, byte for byte.
+* Steps-to-threshold is *censored*: a run that never reaches the level gets ``+inf``, never dropped, and the
+  summaries are statistics that stay meaningful with ``+inf`` in the sample (the median, and reached k of n).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+#: bootstrap replicates and the generator's seed used by the report (fixed: reports are reproducible)
+DEFAULT_REPS = 2000
+DEFAULT_SEED = 0
+#: success rates are fractions of a few episodes; a level counts as reached up to float round-off
+_LEVEL_TOL = 1e-9
+
+PerTask = Sequence[np.ndarray]  # one 1-D array of per-run values for each task
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A point estimate with its (1 - alpha) bootstrap confidence interval."""
+
+    value: float
+    lo: float
+    hi: float
+
+
+# -------------------------------------------------------------------------------------------------
+# Point statistics (1-D input gives a float; 2-D input, one bootstrap replicate per row, gives one per row)
+# -------------------------------------------------------------------------------------------------
+def _rows(values) -> tuple[np.ndarray, bool]:
+    x = np.asarray(values, dtype=float)
+    return (x[None, :] if x.ndim == 1 else x.reshape(x.shape[0], -1)), x.ndim == 1
+
+
+def _out(v: np.ndarray, single: bool):
+    return float(v[0]) if single else v
+
+
+def iqm(values: np.ndarray):
+    """Interquartile mean: the mean of the middle 50 % of the values.
+
+    ``floor(n / 4)`` values are cut from each end of the sorted sample (scipy's ``trim_mean(x, 0.25)``
+    convention), so IQM([1, 2, 3, 4]) = mean(2, 3) and IQM of 5 values is the mean of the middle 3.
+    An empty sample gives NaN.
+    """
+    x, single = _rows(values)
+    n = x.shape[1]
+    if n == 0:
+        return _out(np.full(x.shape[0], np.nan), single)
+    cut = n // 4
+    return _out(np.mean(np.sort(x, axis=1)[:, cut:n - cut], axis=1), single)
+
+
+def censored_median(values: np.ndarray):
+    """Median of a sample in which ``+inf`` marks a censored run (it never reached the level).
+
+    The median is finite while fewer than half the runs are censored, and ``+inf`` (``not reached``) once
+    half or more are; with an even count the two middle values are averaged, so a finite and an ``inf``
+    middle pair gives ``inf``. Empty -> NaN.
+    """
+    x, single = _rows(values)
+    if x.shape[1] == 0:
+        return _out(np.full(x.shape[0], np.nan), single)
+    return _out(np.median(x, axis=1), single)
+
+
+def reached(values: np.ndarray) -> tuple[int, int]:
+    """How many runs reached the level (finite steps) out of how many: ``(k, n)``."""
+    x = np.asarray(values, dtype=float).ravel()
+    return int(np.isfinite(x).sum()), int(x.size)
+
+
+def steps_to_threshold(steps: np.ndarray, success: np.ndarray, level: float) -> float:
+    """Env steps of the first evaluation whose success rate is at or above ``level``; ``+inf`` if none is.
+
+    Evaluated on a run's own evaluations (its recorded env steps, not an aligned grid), in step order.
+    NaN success rates never count as reaching the level.
+    """
+    steps = np.asarray(steps, dtype=float)
+    success = np.asarray(success, dtype=float)
+    order = np.argsort(steps, kind="stable")
+    hit = np.flatnonzero(success[order] >= level - _LEVEL_TOL)
+    return float(steps[order][hit[0]]) if hit.size else float("inf")
+
+
+def auc(steps: np.ndarray, success: np.ndarray) -> float:
+    """Area under a success curve by the trapezoid rule, divided by its step range (so it lies in [0, 1]).
+
+    A run at success 1 throughout has AUC 1; a linear ramp from 0 to 1 has 0.5. Any NaN on the curve (a grid
+    point the run did not cover) makes the AUC NaN: it is never filled in.
+    """
+    x = np.asarray(steps, dtype=float)
+    y = np.asarray(success, dtype=float)
+    if x.size < 2 or x[-1] <= x[0]:
+        raise ValueError("auc needs at least two increasing steps")
+    if np.isnan(y).any():
+        return float("nan")
+    area = float(np.sum((x[1:] - x[:-1]) * (y[1:] + y[:-1]) / 2.0))
+    return area / float(x[-1] - x[0])
+
+
+def probability_of_improvement(x: PerTask, y: PerTask):
+    """P(X > Y) + 0.5 P(X = Y) for a run X of one method against a run Y of another, averaged over tasks.
+
+    Within a task it is the Mann-Whitney U statistic over every pair (x_i, y_j) divided by the number of
+    pairs; tasks where either method has no runs are left out of the average (NaN if no task has both).
+    Each task's entry may be 1-D (runs) or 2-D (bootstrap replicates x runs).
+    """
+    if len(x) != len(y):
+        raise ValueError("both methods need the same tasks")
+    per_task, single = [], True
+    for xs, ys in zip(x, y):
+        xr, single = _rows(xs)
+        yr, _ = _rows(ys)
+        if xr.shape[1] == 0 or yr.shape[1] == 0:
+            continue
+        diff = xr[:, :, None] - yr[:, None, :]
+        per_task.append(np.mean((diff > 0) + 0.5 * (diff == 0), axis=(1, 2)))
+    if not per_task:
+        return float("nan")
+    return _out(np.mean(np.stack(per_task), axis=0), single)
+
+
+def safe_ratio(num, den):
+    """``num / den`` for (possibly censored) step counts, elementwise: x/inf = 0, inf/x = inf, and
+    inf/inf, 0/0 are undefined (NaN)."""
+    n = np.asarray(num, dtype=float)
+    d = np.asarray(den, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = n / d  # inf/inf and 0/0 -> nan, x/inf -> 0, inf/x -> inf, x/0 -> inf: the rules above
+    return float(r) if r.ndim == 0 else r
+
+
+# -------------------------------------------------------------------------------------------------
+# Stratified bootstrap
+# -------------------------------------------------------------------------------------------------
+def _clean(per_task: PerTask) -> list[np.ndarray]:
+    return [np.asarray(a, dtype=float).ravel() for a in per_task]
+
+
+def _pooled(per_task: Sequence[np.ndarray]) -> np.ndarray:
+    """Runs of all tasks side by side (last axis): 1-D arrays give 1-D, (reps, n_t) arrays give (reps, N)."""
+    if not per_task:
+        return np.zeros(0)
+    return np.concatenate([np.asarray(a, dtype=float) for a in per_task], axis=-1)
+
+
+def stratified_resample(per_task: PerTask, rng: np.random.Generator, reps: int) -> list[np.ndarray]:
+    """``reps`` bootstrap replicates at once: for each task a (reps, n_t) array whose rows are that task's
+    runs drawn with replacement from that task's own runs (the tasks' strata are kept)."""
+    out = []
+    for a in _clean(per_task):
+        out.append(a[rng.integers(0, a.size, size=(reps, a.size))] if a.size else np.zeros((reps, 0)))
+    return out
+
+
+def percentile_interval(replicates: np.ndarray, alpha: float = 0.05) -> tuple[float, float]:
+    """The (alpha/2, 1 - alpha/2) percentiles of bootstrap replicates, NaN replicates left out.
+
+    With only finite replicates the percentiles interpolate linearly; with ``inf`` among them (censored
+    steps) they take the nearest order statistic outward (lower for the low end, higher for the high end),
+    because interpolating towards ``inf`` is undefined.
+    """
+    r = np.asarray(replicates, dtype=float).ravel()
+    r = r[~np.isnan(r)]
+    if r.size == 0:
+        return float("nan"), float("nan")
+    q = [alpha / 2, 1 - alpha / 2]
+    if np.isfinite(r).all():
+        lo, hi = np.quantile(r, q)
+    else:
+        lo = np.quantile(r, q[0], method="lower")
+        hi = np.quantile(r, q[1], method="higher")
+    return float(lo), float(hi)
+
+
+def bootstrap_ci(per_task: PerTask, statistic: Callable = iqm, *, reps: int = DEFAULT_REPS,
+                 alpha: float = 0.05, seed: int = DEFAULT_SEED) -> Estimate:
+    """``statistic`` of all runs pooled over tasks, with a stratified-bootstrap percentile CI.
+
+    ``per_task`` holds one array of per-run values for each task (a one-element list for a single task).
+    Each of ``reps`` replicates resamples seeds within every task and applies ``statistic`` to the pooled
+    replicate (``statistic`` maps a 1-D sample to a float and a 2-D array to one value per row, as
+    :func:`iqm` and :func:`censored_median` do); the generator is ``numpy.random.default_rng(seed)``.
+    """
+    per_task = _clean(per_task)
+    pooled = _pooled(per_task)
+    if pooled.size == 0:
+        return Estimate(float("nan"), float("nan"), float("nan"))
+    rng = np.random.default_rng(seed)
+    lo, hi = percentile_interval(statistic(_pooled(stratified_resample(per_task, rng, reps))), alpha)
+    return Estimate(float(statistic(pooled)), lo, hi)
+
+
+def bootstrap_pair_ci(x: PerTask, y: PerTask, statistic: Callable, *, reps: int = DEFAULT_REPS,
+                      alpha: float = 0.05, seed: int = DEFAULT_SEED) -> Estimate:
+    """A statistic of two methods' runs (a ratio, or P(X > Y)), with a stratified-bootstrap CI.
+
+    Each replicate resamples both methods independently, seeds within tasks (the runs of two methods are
+    independent trials); ``statistic(x_per_task, y_per_task)`` gets the per-task arrays, 1-D for the point
+    estimate and (reps, n_t) for the replicates.
+    """
+    x, y = _clean(x), _clean(y)
+    if _pooled(x).size == 0 or _pooled(y).size == 0:
+        return Estimate(float("nan"), float("nan"), float("nan"))
+    rng = np.random.default_rng(seed)
+    xr = stratified_resample(x, rng, reps)
+    yr = stratified_resample(y, rng, reps)
+    lo, hi = percentile_interval(statistic(xr, yr), alpha)
+    return Estimate(float(statistic(x, y)), lo, hi)
+
+
+def median_steps_ratio(x: PerTask, ref: PerTask):
+    """Censored median steps-to-threshold of ``x`` (all tasks pooled) over that of ``ref``: below 1 the
+    method reaches the level in fewer env steps than the reference."""
+    return safe_ratio(censored_median(_pooled(x)), censored_median(_pooled(ref)))
+
+
+def iqm_ci(per_task: PerTask, **kw) -> Estimate:
+    """IQM over tasks x seeds with its stratified-bootstrap CI."""
+    return bootstrap_ci(per_task, iqm, **kw)
+
+
+def steps_summary_ci(per_task: PerTask, **kw) -> Estimate:
+    """Censored median of steps-to-threshold with its stratified-bootstrap CI (``inf``: not reached)."""
+    return bootstrap_ci(per_task, censored_median, **kw)
+
+
+def steps_ratio_ci(x: PerTask, ref: PerTask, **kw) -> Estimate:
+    """Median steps-to-threshold of ``x`` over that of ``ref``, with a stratified-bootstrap CI."""
+    return bootstrap_pair_ci(x, ref, median_steps_ratio, **kw)
+
+
+def probability_of_improvement_ci(x: PerTask, y: PerTask, **kw) -> Estimate:
+    """P(X > Y) + 0.5 P(X = Y) averaged over tasks, with a stratified-bootstrap CI."""
+    return bootstrap_pair_ci(x, y, probability_of_improvement, **kw)
+
+
+__all__ = [
+    "DEFAULT_REPS", "DEFAULT_SEED", "Estimate", "auc", "bootstrap_ci", "bootstrap_pair_ci", "censored_median",
+    "iqm", "iqm_ci", "median_steps_ratio", "percentile_interval", "probability_of_improvement",
+    "probability_of_improvement_ci", "reached", "safe_ratio", "steps_ratio_ci", "steps_summary_ci",
+    "steps_to_threshold", "stratified_resample",
+]

@@ -1,0 +1,287 @@
+"""The report: statistics against hand-computed cases, curve alignment, and the verb over a synthetic sweep
+whose curves (and so whose table) are known."""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from reskill_bench.analysis import stats
+from reskill_bench.analysis.curves import align, evaluation_grid, load_runs
+from reskill_bench.cli import main
+
+INF = math.inf
+
+
+# -------------------------------------------------------------------------------------------------
+# Statistics, by hand
+# -------------------------------------------------------------------------------------------------
+def test_iqm_known_arrays():
+    assert stats.iqm(np.array([1.0, 2, 3, 4])) == pytest.approx(2.5)  # cut 1 each end
+    assert stats.iqm(np.array([0.0, 0, 1, 10, 100])) == pytest.approx(11 / 3)  # middle 3 of 5
+    assert stats.iqm(np.arange(1.0, 9.0)) == pytest.approx(4.5)  # mean(3, 4, 5, 6)
+    assert stats.iqm(np.array([7.0])) == 7.0
+    assert math.isnan(stats.iqm(np.zeros(0)))
+    # row-wise on a replicate matrix
+    np.testing.assert_allclose(stats.iqm(np.array([[1.0, 2, 3, 4], [0, 0, 0, 4]])), [2.5, 0.0])
+
+
+def test_steps_to_threshold_and_censoring():
+    steps = np.array([0, 100, 200, 300])
+    sr = np.array([0.0, 0.4, 0.8, 0.6])
+    assert stats.steps_to_threshold(steps, sr, 0.5) == 200  # first evaluation at or above, not the last
+    assert stats.steps_to_threshold(steps, sr, 0.8) == 200  # "at" counts (16/20 = 0.8 exactly)
+    assert stats.steps_to_threshold(steps, np.array([0, 0, 0, 0.79]), 0.8) == INF  # censored, not dropped
+    assert stats.steps_to_threshold(steps[::-1], sr[::-1], 0.4) == 100  # order of rows does not matter
+    assert stats.censored_median(np.array([100, 200, INF])) == 200  # under half censored: finite
+    assert stats.censored_median(np.array([100, INF, INF])) == INF  # half or more: not reached
+    assert stats.censored_median(np.array([100, 300, INF, INF])) == INF  # middle pair (300, inf)
+    assert stats.censored_median(np.array([100, 300, 500, INF])) == 400
+    assert stats.reached(np.array([100, INF, 3, INF])) == (2, 4)
+    assert stats.safe_ratio(250, 500) == 0.5
+    assert stats.safe_ratio(INF, 500) == INF and stats.safe_ratio(500, INF) == 0.0
+    assert math.isnan(stats.safe_ratio(INF, INF))
+
+
+def test_auc_known_curves():
+    x = np.array([0.0, 250, 500, 750, 1000])
+    assert stats.auc(x, x / 1000) == pytest.approx(0.5)  # linear ramp 0 -> 1
+    assert stats.auc(x, np.ones(5)) == pytest.approx(1.0)
+    assert stats.auc(x, np.array([0, 0.5, 1, 1, 1])) == pytest.approx(0.75)
+    assert stats.auc(np.array([0.0, 10]), np.array([0.2, 0.2])) == pytest.approx(0.2)  # normalised by range
+    assert math.isnan(stats.auc(x, np.array([0, 0.5, 1, 1, np.nan])))  # an uncovered point is never filled
+
+
+def test_probability_of_improvement_known_samples():
+    # pairs of (1,2,3) vs (2,2): <,<,=,=,>,> -> (0 + 0 + .5 + .5 + 1 + 1) / 6
+    assert stats.probability_of_improvement([np.array([1.0, 2, 3])], [np.array([2.0, 2])]) == pytest.approx(0.5)
+    assert stats.probability_of_improvement([np.array([3.0, 4])], [np.array([1.0, 2])]) == 1.0
+    two = stats.probability_of_improvement([np.array([1.0, 2, 3]), np.array([3.0, 4])],
+                                           [np.array([2.0, 2]), np.array([1.0, 2])])
+    assert two == pytest.approx(0.75)  # the mean of the two tasks
+    x = [np.array([1.0, 2, 3]), np.array([3.0, 4])]
+    y = [np.array([2.0, 2]), np.array([1.0, 2])]
+    assert stats.probability_of_improvement(x, y) + stats.probability_of_improvement(y, x) == pytest.approx(1.0)
+
+
+def test_bootstrap_is_seeded_and_stratified():
+    rng = np.random.default_rng(123)
+    per_task = [rng.random(5), rng.random(7)]
+    a = stats.iqm_ci(per_task, reps=500, seed=0)
+    b = stats.iqm_ci(per_task, reps=500, seed=0)
+    c = stats.iqm_ci(per_task, reps=500, seed=1)
+    assert a == b  # same seed: identical interval
+    assert (a.lo, a.hi) != (c.lo, c.hi)
+    assert a.lo <= a.value <= a.hi
+    assert a.value == pytest.approx(stats.iqm(np.concatenate(per_task)))
+    # Stratified: every replicate keeps two runs of each task, so pooled {0, 0, 1, 1} is the only outcome.
+    # (Resampling the pooled runs would give IQMs from 0 to 1.)
+    s = stats.iqm_ci([np.zeros(2), np.ones(2)], reps=300, seed=0)
+    assert (s.value, s.lo, s.hi) == (0.5, 0.5, 0.5)
+    # censored steps: replicates contain inf; the interval uses order statistics, no NaN
+    m = stats.steps_summary_ci([np.array([100.0, 200, 300, INF])], reps=500, seed=0)
+    assert m.value == 250 and m.lo == 100 and m.hi == INF
+    r = stats.steps_ratio_ci([np.array([250.0, 250])], [np.array([500.0, 500])], reps=200)
+    assert (r.value, r.lo, r.hi) == (0.5, 0.5, 0.5)
+    p = stats.probability_of_improvement_ci([np.array([3.0, 4])], [np.array([1.0, 2])], reps=200)
+    assert (p.value, p.lo, p.hi) == (1.0, 1.0, 1.0)
+
+
+# -------------------------------------------------------------------------------------------------
+# Alignment
+# -------------------------------------------------------------------------------------------------
+def test_grid_and_alignment_rule():
+    np.testing.assert_array_equal(evaluation_grid(1000, 250), [0, 250, 500, 750, 1000])
+    np.testing.assert_array_equal(evaluation_grid(1000, 300), [0, 300, 600, 900, 1000])
+    grid = evaluation_grid(1000, 250)
+    steps = np.array([0, 300, 600, 900])  # another grid, ending before the budget
+    sr = np.array([0.0, 0.0, 0.3, 0.6])
+    lin = align(steps, sr, grid)
+    np.testing.assert_allclose(lin[:4], [0, 0, 0.2, 0.45])
+    assert math.isnan(lin[4])  # after the last evaluation: never extrapolated
+    carry = align(steps, sr, grid, how="carry")
+    np.testing.assert_allclose(carry[:4], [0, 0, 0, 0.3])
+    assert math.isnan(carry[4])
+    assert math.isnan(align(np.array([100, 200]), np.array([1.0, 1.0]), grid)[0])  # nor before the first
+    np.testing.assert_allclose(align(grid, grid / 1000, grid), grid / 1000)  # on-grid points are exact
+
+
+# -------------------------------------------------------------------------------------------------
+# The verb over a synthetic sweep
+# -------------------------------------------------------------------------------------------------
+TASKS = ["fetch-slippery-push", "fetch-table-cleanup"]
+SEEDS = [0, 1, 2, 3]
+RAMP = ([0, 250, 500, 750, 1000], [0.0, 0.25, 0.5, 0.75, 1.0])  # spirl: 50 % at 500, 80 % at 1000, AUC 0.5
+FAST = ([0, 250, 500, 750, 1000], [0.0, 0.5, 1.0, 1.0, 1.0])  # reskill: 50 % at 250, 80 % at 500, AUC 0.75
+# reskill-no-residual on its own (overshooting) grid: 50 % at 900, never 80 %; aligned AUC 0.2375
+OFFGRID = ([0, 300, 600, 900, 1200], [0.0, 0.0, 0.3, 0.6, 0.6])
+FLAT = ([0, 300, 600, 900, 1200], [0.0] * 5)  # seed 3 of no-residual: never 50 %, AUC 0
+
+
+def _write_run(root: Path, task: str, label: str, seed: int, curve, meaningful=None, status="complete"):
+    d = root / "runs" / task / label / f"seed-{seed}"
+    d.mkdir(parents=True)
+    (d / "config.json").write_text(json.dumps({"hash": f"h{seed}", "method": label, "task": task, "seed": seed}))
+    if status == "failed":
+        (d / "summary.json").write_text(json.dumps({"status": "failed", "error": "RuntimeError: boom\ntrace"}))
+        return d
+    steps, sr = curve
+    lines = ["env_steps,wall_s,success_rate,return_mean,episode_length,eval_episodes,steps_per_s"
+             + (",gate_weight,meaningful_skill_ratio" if meaningful is not None else "")]
+    for i, (s, v) in enumerate(zip(steps, sr)):
+        extra = f",0.5,{'nan' if i == 0 else meaningful}" if meaningful is not None else ""
+        lines.append(f"{s},{i * 1.5},{v},{v * 10},50.0,4,{'' if i == 0 else 100.0}{extra}")
+    (d / "metrics.csv").write_text("\n".join(lines) + "\n")
+    summary = {"status": "complete", "final_success_rate": sr[-1], "env_steps": steps[-1]}
+    (d / "summary.json").write_text(json.dumps(summary))
+    return d
+
+
+def make_sweep(root: Path) -> Path:
+    """Two tasks x (reskill, reskill-no-residual, spirl) x 4 seeds with known curves; one spirl run failed
+    and one reskill run missing, both on the second task."""
+    root.mkdir(parents=True, exist_ok=True)
+    (root / "sweep.yaml").write_text(
+        "name: synth\ntasks: [" + ", ".join(TASKS) + "]\n"
+        "methods:\n  reskill: {method: null, set: {}}\n  reskill-no-residual: {}\n  spirl: {set: {alpha: 1}}\n"
+        "seeds: 4\nbudget: {env_steps: 1000, eval_every: 250, eval_episodes: 4}\n")
+    meaningful = [0.4, 0.5, 0.6, 0.7]
+    for task in TASKS:
+        for seed in SEEDS:
+            if not (task == TASKS[1] and seed == 2):
+                _write_run(root, task, "reskill", seed, FAST, meaningful[seed])
+            _write_run(root, task, "reskill-no-residual", seed, FLAT if seed == 3 else OFFGRID, 0.1)
+            _write_run(root, task, "spirl", seed, RAMP, status="failed" if (task == TASKS[1] and seed == 3)
+                       else "complete")
+    return root
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory) -> Path:
+    return make_sweep(tmp_path_factory.mktemp("results") / "synth")
+
+
+@pytest.fixture(scope="module")
+def reported(sweep, tmp_path_factory):
+    """The report written twice into two folders (the byte-identity check), and its stdout."""
+    outs = [tmp_path_factory.mktemp(f"out{i}") for i in range(2)]
+    codes = [main(["report", str(sweep), "--out", str(o)]) for o in outs]
+    assert codes == [0, 0]
+    return outs
+
+
+def _table(out: Path) -> dict[tuple[str, str], dict[str, str]]:
+    with open(out / "tables" / "main.csv") as f:
+        return {(r["task"], r["method"]): r for r in csv.DictReader(f)}
+
+
+def test_load_runs_statuses(sweep):
+    info, runs = load_runs(sweep)
+    assert info.methods == {"reskill": "reskill", "reskill-no-residual": "reskill-no-residual", "spirl": "spirl"}
+    assert len(runs) == 2 * 3 * 4
+    status = {(r.task, r.label, r.seed): r.status for r in runs}
+    assert status[(TASKS[1], "spirl", 3)] == "failed"
+    assert status[(TASKS[1], "reskill", 2)] == "missing"
+    assert sum(s == "complete" for s in status.values()) == 22
+
+
+def test_report_gives_the_known_table(reported):
+    t = _table(reported[0])
+    a, b, agg = TASKS[0], TASKS[1], "all"
+    r = t[(a, "reskill")]
+    assert r["runs"] == "4" and float(r["final_iqm"]) == 1.0
+    assert float(r["steps50_median"]) == 250 and float(r["steps80_median"]) == 500
+    assert (r["reached50"], r["runs50"]) == ("4", "4")
+    assert float(r["ratio50"]) == 0.5 and float(r["ratio80"]) == 0.5  # 250/500 and 500/1000
+    assert float(r["ratio50_lo"]) == float(r["ratio50_hi"]) == 0.5  # identical seeds: a point interval
+    assert float(r["auc_iqm"]) == pytest.approx(0.75)
+    assert float(r["meaningful_iqm"]) == pytest.approx(0.55)  # IQM(0.4, 0.5, 0.6, 0.7) = mean(0.5, 0.6)
+    s = t[(a, "spirl")]
+    assert float(s["steps50_median"]) == 500 and float(s["steps80_median"]) == 1000
+    assert s["ratio50"] == "" and float(s["auc_iqm"]) == pytest.approx(0.5) and s["meaningful_iqm"] == ""
+    n = t[(a, "reskill-no-residual")]
+    assert float(n["final_iqm"]) == pytest.approx(0.6)  # IQM(0, .6, .6, .6) = .6
+    assert float(n["steps50_median"]) == 900 and (n["reached50"], n["runs50"]) == ("3", "4")  # one censored
+    assert n["steps50_hi"] == "inf"
+    assert n["steps80_median"] == "inf" and n["reached80"] == "0"  # censored, still counted
+    assert float(n["ratio50"]) == pytest.approx(1.8) and n["ratio80"] == "inf"
+    assert float(n["auc_iqm"]) == pytest.approx(0.2375)  # aligned by linear interpolation onto 0..1000
+    # the failed and the missing run are left out of the numbers of their task, and of the aggregate
+    assert t[(b, "reskill")]["runs"] == "3" and t[(b, "spirl")]["runs"] == "3"
+    assert t[(agg, "reskill")]["runs"] == "7" and t[(agg, "spirl")]["runs"] == "7"
+    assert t[(agg, "reskill-no-residual")]["reached50"] == "6"
+    assert float(t[(agg, "reskill")]["ratio80"]) == 0.5
+    md = (reported[0] / "tables" / "main.md").read_text()
+    assert "| fetch-slippery-push | reskill-no-residual | 4 | 0.60 [" in md
+    assert "900 [900, inf] (3/4)" in md and "not reached (0/4)" in md
+    abl = (reported[0] / "tables" / "ablation.md").read_text()
+    assert "| ReSkill (full) | 0.75 [0.75, 0.75]; 250 [250, 250] (7/7) | 1.00 [1.00, 1.00] | 0.54 [" in abl  # IQM of 7 values: mean of the middle 5
+    assert "spirl" not in abl.split("\n| --- ")[1]  # only ReSkill rows
+    for ext in ("tex", "csv"):
+        assert (reported[0] / "tables" / f"main.{ext}").stat().st_size > 0
+        assert (reported[0] / "tables" / f"ablation.{ext}").stat().st_size > 0
+    assert r"\toprule" in (reported[0] / "tables" / "main.tex").read_text()
+
+
+def test_failed_and_missing_runs_are_listed(reported, sweep, capsys):
+    runs_md = (reported[0] / "tables" / "runs.md").read_text()
+    assert "24 trials in the spec: 22 complete (used), 1 failed, 1 missing" in runs_md
+    assert f"`runs/{TASKS[1]}/spirl/seed-3`: RuntimeError: boom" in runs_md
+    assert f"`runs/{TASKS[1]}/reskill/seed-2`: no run directory" in runs_md
+    assert main(["report", str(sweep), "--out", str(reported[0].parent / "tables-only"), "--no-plots",
+                 "--reps", "50"]) == 0
+    out = capsys.readouterr().out
+    assert "22 complete, 1 failed, 1 missing" in out
+    assert f"failed: runs/{TASKS[1]}/spirl/seed-3: RuntimeError: boom" in out
+    assert f"missing: runs/{TASKS[1]}/reskill/seed-2" in out
+
+
+def test_plots_written_and_report_is_byte_identical(reported, sweep):
+    def digests(out: Path) -> dict[str, str]:
+        return {p.relative_to(out).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+                for p in sorted(out.rglob("*")) if p.is_file()}
+
+    first, second = digests(reported[0]), digests(reported[1])
+    for name in ("success_curves", "sample_efficiency", "meaningful_skills", "probability_of_improvement"):
+        assert f"plots/{name}.png" in first and f"plots/{name}.pdf" in first
+    assert first == second
+    assert not (sweep / "tables").exists()  # --out elsewhere: the results directory is only read
+
+
+def test_reference_flag_and_bad_reference(sweep, tmp_path, capsys):
+    assert main(["report", str(sweep), "--out", str(tmp_path), "--no-plots", "--reps", "20",
+                 "--reference", "reskill"]) == 0
+    t = _table(tmp_path)
+    assert float(t[(TASKS[0], "spirl")]["ratio50"]) == 2.0 and t[(TASKS[0], "reskill")]["ratio50"] == ""
+    assert main(["report", str(sweep), "--out", str(tmp_path), "--reference", "spril"]) == 2
+    assert "'spirl'" in capsys.readouterr().err  # did you mean
+
+
+def test_malformed_metrics_is_a_clear_error_naming_the_file(tmp_path, capsys):
+    root = make_sweep(tmp_path / "bad")
+    bad = root / "runs" / TASKS[0] / "spirl" / "seed-1" / "metrics.csv"
+    bad.write_text("env_steps,wall_s,success_rate\n0,0.0,0.0\n250,1.0,abc\n")
+    assert main(["report", str(root), "--no-plots"]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "malformed metrics file" in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+    bad.write_text("env_steps,wall_s\n0,0.0\n")  # no success_rate column
+    assert main(["report", str(root), "--no-plots"]) == 2
+    assert str(bad) in capsys.readouterr().err
+    bad.write_bytes(b'env_steps,success_rate\n0,"0.0\n')  # torn quote
+    assert main(["report", str(root), "--no-plots"]) == 2
+    assert str(bad) in capsys.readouterr().err
+    assert not (root / "tables").exists()  # nothing written from a broken run
+
+
+def test_not_a_results_directory(tmp_path, capsys):
+    assert main(["report", str(tmp_path / "nope")]) == 2
+    assert "no such results directory" in capsys.readouterr().err
+    assert main(["report", str(tmp_path)]) == 2
+    assert "sweep.yaml" in capsys.readouterr().err
