@@ -82,7 +82,7 @@ def success_curves(rep: Report, plt, reps: int, seed: int):
         ax.set_ylabel("success rate (IQM, 95 % CI)")
         ax.set_ylim(-0.02, 1.02)
         ax.set_xlim(grid[0], grid[-1])
-        ax.legend(loc="upper left", frameon=False)
+        ax.legend(loc="best", frameon=False)
     for k in range(len(tasks), nrows * ncols):
         axes[k // ncols][k % ncols].axis("off")
     fig.tight_layout()
@@ -107,8 +107,7 @@ def sample_efficiency(rep: Report, plt):
             censored = math.isinf(e.value)
             v = budget if censored else e.value
             ax.bar(pos[i], v, width * 0.9, color=_color(rep, label), alpha=0.45 if k == 0 else 0.9,
-                   hatch="//" if censored else None, edgecolor="black", lw=0.5,
-                   label=f"{lv * 100:.0f} % success" if i == 0 else None)
+                   hatch="//" if censored else None, edgecolor="black", lw=0.5)
             if censored:
                 ax.text(pos[i], v, "not\nreached", ha="center", va="bottom", fontsize=6)
             else:
@@ -119,9 +118,13 @@ def sample_efficiency(rep: Report, plt):
     ax.set_xticks(x)
     ax.set_xticklabels(labels, rotation=20, ha="right")
     ax.set_ylabel("env steps to success level\n(median over runs, 95 % CI)")
-    ax.set_ylim(0, budget * 1.15)
-    ax.set_title(f"Sample efficiency, all tasks (bars hatched: not reached within {budget:.0f} steps)")
-    ax.legend(frameon=False, loc="upper left", ncols=len(LEVELS))
+    ax.set_ylim(0, budget * 1.35)
+    ax.set_title(f"Sample efficiency, all tasks (hatched: not reached in {budget:.0f} steps)")
+    from matplotlib.patches import Patch
+
+    handles = [Patch(facecolor="grey", alpha=0.45 if k == 0 else 0.9, edgecolor="black", lw=0.5,
+                     label=f"to {lv * 100:.0f} % success") for k, lv in enumerate(LEVELS)]
+    ax.legend(handles=handles, frameon=False, loc="upper left", ncols=len(LEVELS))
     fig.tight_layout()
     return fig
 
@@ -171,11 +174,13 @@ def improvement(rep: Report, plt, reps: int, seed: int):
             continue
         ax.plot([e.lo, e.hi], [i, i], color=_color(rep, other), lw=6, alpha=0.5, solid_capstyle="butt")
         ax.plot([e.value], [i], "|", color="black", ms=10, mew=1.5)
+        ha = "right" if e.value > 0.85 else "left" if e.value < 0.15 else "center"  # keep it inside the axes
+        ax.text(e.value, i + 0.3, f"{e.value:.2f} [{e.lo:.2f}, {e.hi:.2f}]", ha=ha, va="bottom", fontsize=6)
     ax.axvline(0.5, color="grey", ls="--", lw=0.8)
     ax.set_yticks(range(len(others)))
     ax.set_yticklabels(others)
-    ax.set_ylim(-0.6, len(others) - 0.4)
-    ax.set_xlim(0, 1)
+    ax.set_ylim(len(others) - 0.3, -0.6)  # first method on top
+    ax.set_xlim(-0.03, 1.03)
     ax.set_xlabel(f"P({me} > method), final success (95 % CI)")
     ax.set_title("Probability of improvement")
     fig.tight_layout()
