@@ -415,11 +415,18 @@ class HAC(Method):
     description = "Hierarchical Actor-Critic: 2 levels of goal-conditioned DDPG, hindsight actions/goals, subgoal testing"
     config_class = HACConfig
 
-    def build_agent(self, task, config: HACConfig, seed, artifacts, env_fn):
+    def make_config(self, overrides=None, task=None) -> HACConfig:
+        config = super().make_config(overrides, task)
         if config.H < 0 or config.H == 1:
             raise UserError(f"method hac: H must be >= 2 (or 0 for auto), got {config.H}")
-        if not 0.0 <= config.subgoal_test_prob <= 1.0:
-            raise UserError(f"method hac: subgoal_test_prob must be in [0, 1], got {config.subgoal_test_prob}")
+        for name in ("subgoal_test_prob", "random_action_prob"):
+            if not 0.0 <= getattr(config, name) <= 1.0:
+                raise UserError(f"method hac: {name} must be in [0, 1], got {getattr(config, name)}")
+        if config.n_hindsight_goals < 1 or config.batch_size < 1 or config.subgoal_threshold <= 0:
+            raise UserError("method hac: n_hindsight_goals and batch_size must be >= 1, subgoal_threshold > 0")
+        return config
+
+    def build_agent(self, task, config: HACConfig, seed, artifacts, env_fn):
         env = env_fn()
         if not hasattr(env.unwrapped, "goal_reached"):
             raise UserError(f"method hac needs a goal task with goal_reached(); {task.name} has none")

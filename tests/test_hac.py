@@ -179,3 +179,11 @@ def test_run_trial_checkpoints_and_resumes(tmp_path, capsys):
         rows = list(csv.DictReader(f))
     assert [int(r["env_steps"]) for r in rows] == [0, 100, 200, 300]
     assert float(rows[-1]["episodes"]) == 6 and float(rows[-1]["H"]) == 8
+
+
+def test_bad_settings_are_user_errors():
+    from reskill_bench.errors import UserError
+
+    for bad in ({"H": 1}, {"subgoal_test_prob": 1.5}, {"n_hindsight_goals": 0}):
+        with pytest.raises(UserError, match="method hac"):
+            get_method("hac").make_config(bad)
