@@ -132,6 +132,7 @@ def test_store_reuse_and_layout(tmp_path, monkeypatch, capsys):
     path = collect_dataset(TASK, 12, seed=5, workers=1, store=store, progress=False)
     assert path.name == "data.hdf5" and (path.parent / MANIFEST).is_file()
     assert path.parent.parent == store.root / "dataset"
+    assert [p.name for p in (store.root / "dataset").iterdir()] == [path.parent.name]  # no .partial left
     manifest = store.manifest("dataset", path.parent.name)
     assert manifest["params"]["episodes"] == 12 and manifest["episodes"] == 12
     mtime = path.stat().st_mtime_ns
@@ -249,3 +250,23 @@ def test_bad_dataset_files_exit_2(reference, tmp_path, capsys):
     assert main(["collect", "fetch-nope", "--episodes", "5", "--no-progress"]) == 2
     assert main(["collect", TASK, "--episodes", "0", "--no-progress"]) == 2
     assert main(["collect", "fetch-slippery-push", "--episodes", "5", "--noise", "3", "--no-progress"]) == 2
+
+
+def test_interrupted_store_collection_is_not_an_artifact_and_resumes(reference, tmp_path):
+    root = tmp_path / "cache"
+    store = ArtifactStore(root)
+    proc = _cli("collect", TASK, "--episodes", "24", "--seed", "3", "--workers", "1", "--cache", str(root))
+    key = store.key("dataset", collect_mod.dataset_params(TASK, 24, 3), collect_mod.RECIPE_VERSION)
+    _wait_for_chunk(store.partial_dir("dataset", key), proc)
+    proc.kill()
+    proc.wait()
+    assert not store.exists("dataset", key) and store.list("dataset") == []
+    path = collect_dataset(TASK, 24, seed=3, workers=1, store=store, progress=False)
+    assert store.exists("dataset", key) and not store.partial_dir("dataset", key).exists()
+    _same_episodes(load_dataset(reference), load_dataset(path))
+    # The killed build left its temporary directory (never listed as an artifact); dead builds' leftovers
+    # are swept up on request.
+    (root / "dataset" / f".{key}.tmp-999999999-x").mkdir()
+    removed = store.clean_partial("dataset")
+    assert len(removed) == 2 and all(".tmp-" in p.name for p in removed)
+    assert [p.name for p in (root / "dataset").iterdir()] == [key]

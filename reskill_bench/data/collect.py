@@ -378,7 +378,8 @@ def _assemble(params: dict, partial: Path, chunks: list[int], dest: Path) -> dic
     return metadata
 
 
-def _collect_to(params: dict, dest: Path, partial: Path, workers: int, progress: bool) -> dict[str, Any]:
+def _collect_to(params: dict, dest: Path, partial: Path, workers: int, progress: bool,
+                cleanup: bool = True) -> dict[str, Any]:
     lock = _lock(partial)
     try:
         _check_partial(partial, params)
@@ -391,7 +392,8 @@ def _collect_to(params: dict, dest: Path, partial: Path, workers: int, progress:
         metadata = _assemble(params, partial, chunks, dest)
     finally:
         lock.close()
-    shutil.rmtree(partial, ignore_errors=True)
+    if cleanup:
+        shutil.rmtree(partial, ignore_errors=True)
     return metadata
 
 
@@ -422,11 +424,14 @@ def collect_dataset(
         partial = store.partial_dir(DATASET_KIND, key)
 
         def builder(tmp: Path) -> dict:
-            md = _collect_to(params, tmp / DATA_FILE, partial, workers, progress)
+            # The partial chunks outlive the builder: removed only once the artifact is in place.
+            md = _collect_to(params, tmp / DATA_FILE, partial, workers, progress, cleanup=False)
             return {"episodes": md["episodes"], "success_rate": md["success_rate"],
                     "total_steps": md["total_steps"], "harness_version": __version__}
 
-        return store.build(DATASET_KIND, params, builder, RECIPE_VERSION) / DATA_FILE
+        path = store.build(DATASET_KIND, params, builder, RECIPE_VERSION)
+        shutil.rmtree(partial, ignore_errors=True)
+        return path / DATA_FILE
     dest = Path(out).expanduser()
     key = ArtifactStore.key(DATASET_KIND, params, RECIPE_VERSION)
     if dest.is_dir():
