@@ -221,12 +221,16 @@ def test_report_gives_the_known_table(reported):
     assert "| fetch-slippery-push | reskill-no-residual | 4 | 0.60 [" in md
     assert "900 [900, inf] (3/4)" in md and "not reached (0/4)" in md
     abl = (reported[0] / "tables" / "ablation.md").read_text()
-    assert "| ReSkill (full) | 0.75 [0.75, 0.75]; 250 [250, 250] (7/7) | 1.00 [1.00, 1.00] | 0.54 [" in abl  # IQM of 7 values: mean of the middle 5
+    # meaningful over 7 runs (one missing): IQM = mean of the middle 5 of (.4, .4, .5, .5, .6, .7, .7) = .54
+    assert "| ReSkill (full) | 0.75 [0.75, 0.75]; 250 [250, 250] (7/7) | 1.00 [1.00, 1.00] | 0.54 [" in abl
     assert "spirl" not in abl.split("\n| --- ")[1]  # only ReSkill rows
     for ext in ("tex", "csv"):
         assert (reported[0] / "tables" / f"main.{ext}").stat().st_size > 0
         assert (reported[0] / "tables" / f"ablation.{ext}").stat().st_size > 0
     assert r"\toprule" in (reported[0] / "tables" / "main.tex").read_text()
+    summary = (reported[0] / "tables" / "summary.md").read_text()
+    assert "| reskill | 7 | 1.00 [1.00, 1.00] | 250 [250, 250] (7/7) | 0.50 [0.50, 0.50] |" in summary
+    assert "fetch-slippery-push |" not in summary  # aggregate rows only
 
 
 def test_failed_and_missing_runs_are_listed(reported, sweep, capsys):
@@ -285,3 +289,16 @@ def test_not_a_results_directory(tmp_path, capsys):
     assert "no such results directory" in capsys.readouterr().err
     assert main(["report", str(tmp_path)]) == 2
     assert "sweep.yaml" in capsys.readouterr().err
+
+
+def test_default_out_is_the_results_dir_and_runs_are_untouched(tmp_path):
+    root = make_sweep(tmp_path / "synth")
+
+    def runs_digest() -> dict[str, str]:
+        return {p.relative_to(root).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+                for p in sorted((root / "runs").rglob("*")) if p.is_file()}
+
+    before = runs_digest()
+    assert main(["report", str(root), "--no-plots", "--reps", "20"]) == 0
+    assert (root / "tables" / "main.md").is_file() and (root / "tables" / "runs.md").is_file()
+    assert runs_digest() == before

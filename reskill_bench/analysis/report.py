@@ -298,7 +298,8 @@ def runs_markdown(rep: Report) -> str:
 
 
 def write_tables(rep: Report, out: Path) -> list[Path]:
-    """``tables/{main,ablation}.{md,csv,tex}`` and ``tables/runs.{md,csv}`` under ``out``."""
+    """``tables/{main,ablation}.{md,csv,tex}``, ``tables/summary.{md,tex}`` (the rows over all tasks) and
+    ``tables/runs.{md,csv}`` under ``out``."""
     tdir = Path(out) / "tables"
     written = []
 
@@ -311,12 +312,17 @@ def write_tables(rep: Report, out: Path) -> list[Path]:
             f"steps, evaluation every {info.eval_every} steps over {info.eval_episodes} episodes. IQM with "
             f"stratified-bootstrap 95 % CIs over seeds; steps to a success level are censored medians "
             f"(`not reached`: half or more of the runs never got there; reached k/n counts them); ratios are "
-            f"the method's median steps over those of `{rep.reference}` (below 1: faster; n/a when neither reaches the level). Task `all`: every "
+            f"the method's median steps over those of `{rep.reference}` (below 1: faster; n/a when neither "
+            f"reaches the level). Task `all`: every "
             f"run of every task pooled.")
     header, rows = main_rows(rep)
     put("main.md", f"# Results of sweep `{info.name}`\n\n{note}\n\n" + markdown(header, rows))
     put("main.csv", main_csv(rep))
     put("main.tex", latex(header, rows, f"Results of sweep {info.name}. {note}"))
+    # the aggregate rows alone: the headline table (for a README)
+    agg = [r[1:] for r in rows if r[0] == ALL]
+    put("summary.md", f"# Sweep `{info.name}`, all tasks\n\n{note}\n\n" + markdown(header[1:], agg))
+    put("summary.tex", latex(header[1:], agg, f"Sweep {info.name}, all tasks. {note}"))
     header, rows = ablation_rows(rep)
     if rows:
         abl_note = ("Aggregated over all tasks. Sample efficiency: normalised area under the success curve "
@@ -336,7 +342,8 @@ def write_tables(rep: Report, out: Path) -> list[Path]:
 
 
 def build_report(results_dir: Path, out: Path | None = None, reference: str | None = None, *,
-                 reps: int = stats.DEFAULT_REPS, seed: int = stats.DEFAULT_SEED, plots: bool = True) -> tuple[Report, list[Path]]:
+                 reps: int = stats.DEFAULT_REPS, seed: int = stats.DEFAULT_SEED,
+                 plots: bool = True) -> tuple[Report, list[Path]]:
     """Compute the report of ``results_dir`` and write its tables (and plots) under ``out`` (default: it)."""
     rep = compute(Path(results_dir), reference, reps=reps, seed=seed)
     out = Path(out) if out is not None else Path(results_dir)
