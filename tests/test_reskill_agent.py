@@ -302,14 +302,32 @@ def test_running_normaliser_without_a_model_normaliser():
     _assert_same(_snapshot(agent), _snapshot(resumed))
 
 
-def test_with_the_real_skill_model_class():
-    from reskill_bench.skills.config import SkillConfig
+@pytest.mark.parametrize("preset", ["paper", "released"])
+def test_with_the_real_skill_model_class(preset):
+    from reskill_bench.skills.config import get_config
     from reskill_bench.skills.model import SkillModel
 
     torch.manual_seed(0)
-    model = SkillModel(SkillConfig(), state_dim=TASK.skill_state_dim, action_dim=TASK.action_dim)
+    model = SkillModel(get_config(preset), state_dim=TASK.skill_state_dim, action_dim=TASK.action_dim)
+    with torch.no_grad():  # non-trivial normaliser and BatchNorm statistics, as after training
+        model.state_mean.copy_(torch.randn(TASK.skill_state_dim) * 0.3 + 0.5)
+        model.state_std.copy_(torch.rand(TASK.skill_state_dim) + 0.2)
+        for layer in model.decoder:
+            if isinstance(layer, torch.nn.BatchNorm1d):
+                layer.running_mean.normal_()
+                layer.running_var.uniform_(0.5, 2.0)
     agent = make_reskill_agent(TASK.make, model, small_config(), seed=0)
     assert agent._norm_kind == "model"
+    # the NumPy copies of normalise/decode are in use and agree with the model
+    assert agent._np_normalize is not None and agent._np_decode is not None
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        z, s = rng.normal(size=4).astype(np.float32), rng.normal(size=28).astype(np.float32) + 0.5
+        with torch.no_grad():
+            ref = model.decode(torch.from_numpy(z)[None], torch.from_numpy(s)[None])[0].numpy()
+            ref_n = model.normalize(torch.from_numpy(s)).numpy()
+        np.testing.assert_allclose(agent._decode(z, s), ref, atol=1e-6)
+        np.testing.assert_allclose(agent.normalize_state(s), np.clip(ref_n, -10, 10), atol=1e-5)
     agent.learn(220)
     m = agent.metrics()
     assert m["updates"] == 2 and 0 < m["gate_weight"] < 1 and not math.isnan(m["res/vf_loss"])

@@ -49,7 +49,7 @@ class PPOConfig:
     minibatch_size: int | None = 64  # None: full-batch steps (Spinning Up style)
     ent_coef: float = 0.0
     vf_coef: float = 0.5
-    max_grad_norm: float | None = 0.5  # per network; None: no clipping
+    max_grad_norm: float | None = 0.5  # over both nets' gradients together; None: no clipping
     #: stop the *policy* updates of this round once the minibatch approx-KL exceeds 1.5 x target_kl (the
     #: value net keeps fitting for all epochs, as Spinning Up does); None: never stop early.
     target_kl: float | None = 0.015
@@ -225,10 +225,12 @@ class PPO:
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
             self.ac = ActorCritic(obs_dim, act_dim, config)
-        self.optimizer = torch.optim.Adam([
-            {"params": self.ac.actor_parameters(), "lr": config.pi_lr},
-            {"params": self.ac.critic_parameters(), "lr": config.vf_lr},
-        ], eps=1e-5, foreach=True)  # foreach: one fused kernel per group, far less per-step overhead on CPU
+        groups = [{"params": self.ac.actor_parameters(), "lr": config.pi_lr},
+                  {"params": self.ac.critic_parameters(), "lr": config.vf_lr}]
+        try:  # fused: one kernel for all parameters, far less per-step overhead on CPU (torch >= 2.4)
+            self.optimizer = torch.optim.Adam(groups, eps=1e-5, fused=True)
+        except (RuntimeError, TypeError, ValueError):
+            self.optimizer = torch.optim.Adam(groups, eps=1e-5, foreach=True)
         self.generator = torch.Generator().manual_seed(seed + 1)
         self.n_updates = 0
         self.sync_inference()
@@ -287,61 +289,68 @@ class PPO:
         if n == 0:
             return {}
         adv_np, ret_np = buffer.compute_gae(last_value, cfg.gamma, cfg.gae_lambda)
-        obs = torch.from_numpy(buffer.obs[:n])
-        act = torch.from_numpy(buffer.actions[:n])
-        old_logp = torch.from_numpy(buffer.logp[:n])
-        adv = torch.from_numpy(adv_np)
-        ret = torch.from_numpy(ret_np)
         values = torch.from_numpy(buffer.values[:n])
+        ret = torch.from_numpy(ret_np)
+        # One table, one gather per minibatch: at these sizes each torch op's overhead rivals its arithmetic.
+        do, da = self.obs_dim, self.act_dim
+        table = torch.cat([torch.from_numpy(buffer.obs[:n]), torch.from_numpy(buffer.actions[:n]),
+                           torch.from_numpy(buffer.logp[:n, None]), torch.from_numpy(adv_np[:, None]),
+                           ret[:, None]], dim=1)
+        lo, hi = self.ac.log_std_bounds
+        logp_const = da * _HALF_LOG_2PI
 
         mb = n if cfg.minibatch_size is None else min(cfg.minibatch_size, n)
         pi_active = True
-        stats = {"pi_loss": [], "vf_loss": [], "entropy": [], "approx_kl": [], "clip_frac": []}
+        pi_stats: list[torch.Tensor] = []  # per minibatch: (pi_loss, approx_kl, clip_frac)
+        vf_stats: list[torch.Tensor] = []
         pi_epochs = 0
         for _epoch in range(cfg.epochs):
             perm = torch.randperm(n, generator=self.generator)
             for start in range(0, n, mb):
-                idx = perm[start:start + mb]
-                mean, log_std = self.ac.dist_params(obs[idx])
-                logp = gaussian_log_prob(act[idx], mean, log_std)
-                log_ratio = logp - old_logp[idx]
-                ratio = log_ratio.exp()
-                a = adv[idx]
-                if cfg.normalize_advantages and len(idx) > 1:
-                    a = (a - a.mean()) / (a.std() + 1e-8)
-                pi_loss = -torch.min(ratio * a, ratio.clamp(1 - cfg.clip_ratio, 1 + cfg.clip_ratio) * a).mean()
-                entropy = gaussian_entropy(log_std).mean()
-                vf_loss = 0.5 * (self.ac.value(obs[idx]) - ret[idx]).pow(2).mean()
-
+                batch = table[perm[start:start + mb]]
+                obs, act = batch[:, :do], batch[:, do:do + da]
+                old_logp, adv, ret_b = batch[:, do + da], batch[:, do + da + 1], batch[:, do + da + 2]
+                vf_loss = 0.5 * (self.ac.value(obs) - ret_b).pow(2).mean()
                 loss = cfg.vf_coef * vf_loss
                 if pi_active:
-                    loss = loss + pi_loss - cfg.ent_coef * entropy
+                    mean = self.ac.pi_mean(obs)
+                    log_std = self.ac.log_std.clamp(lo, hi)  # state-independent: one vector for the batch
+                    logp = -0.5 * ((act - mean) * torch.exp(-log_std)).pow(2).sum(-1) - (log_std.sum() + logp_const)
+                    log_ratio = logp - old_logp
+                    ratio = log_ratio.exp()
+                    if cfg.normalize_advantages and len(adv) > 1:
+                        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+                    pi_loss = -torch.min(ratio * adv, ratio.clamp(1 - cfg.clip_ratio, 1 + cfg.clip_ratio) * adv).mean()
+                    loss = loss + pi_loss
+                    if cfg.ent_coef:
+                        loss = loss - cfg.ent_coef * gaussian_entropy(log_std)
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 if cfg.max_grad_norm is not None:
-                    nn.utils.clip_grad_norm_(self.ac.actor_parameters(), cfg.max_grad_norm)
-                    nn.utils.clip_grad_norm_(self.ac.critic_parameters(), cfg.max_grad_norm)
+                    nn.utils.clip_grad_norm_(self.ac.parameters(), cfg.max_grad_norm)  # jointly, as SB3 does
                 self.optimizer.step()
 
-                with torch.no_grad():
-                    # The low-variance KL estimator (ratio - 1) - log ratio (CleanRL, SB3).
-                    approx_kl = float(((ratio - 1) - log_ratio).mean())
-                    clip_frac = float(((ratio - 1).abs() > cfg.clip_ratio).float().mean())
-                stats["vf_loss"].append(vf_loss.item())
+                vf_stats.append(vf_loss.detach())
                 if pi_active:
-                    stats["pi_loss"].append(pi_loss.item())
-                    stats["entropy"].append(entropy.item())
-                    stats["approx_kl"].append(approx_kl)
-                    stats["clip_frac"].append(clip_frac)
-                    if cfg.target_kl is not None and approx_kl > 1.5 * cfg.target_kl:
+                    with torch.no_grad():
+                        # The low-variance KL estimator (ratio - 1) - log ratio (CleanRL, SB3).
+                        approx_kl = ((ratio - 1) - log_ratio).mean()
+                        clip_frac = ((ratio - 1).abs() > cfg.clip_ratio).float().mean()
+                        pi_stats.append(torch.stack([pi_loss.detach(), approx_kl, clip_frac]))
+                    if cfg.target_kl is not None and approx_kl.item() > 1.5 * cfg.target_kl:
                         pi_active = False  # the policy moved far enough this round; the value net keeps fitting
             if pi_active:
                 pi_epochs += 1
+        pi_mean_stats = torch.stack(pi_stats).mean(0).tolist() if pi_stats else [float("nan")] * 3
+        with torch.no_grad():
+            entropy = float(gaussian_entropy(self.ac.log_std.clamp(lo, hi)))
+        stats = {"pi_loss": pi_mean_stats[0], "approx_kl": pi_mean_stats[1], "clip_frac": pi_mean_stats[2],
+                 "vf_loss": float(torch.stack(vf_stats).mean()), "entropy": entropy}
         self.n_updates += 1
         self.sync_inference()
         var_ret = float(ret.var()) if n > 1 else 0.0
         explained = float("nan") if var_ret == 0 else 1.0 - float((ret - values).var()) / var_ret
-        out = {k: float(np.mean(v)) if v else float("nan") for k, v in stats.items()}
+        out = dict(stats)
         out.update({
             "pi_epochs": float(pi_epochs),
             "early_stop": float(not pi_active),

@@ -293,6 +293,73 @@ def _obs_to_state(obs: dict) -> dict[str, torch.Tensor]:
     return {k: torch.from_numpy(np.array(v, copy=True)) for k, v in obs.items()}
 
 
+def _numpy_state_normalizer(model: torch.nn.Module) -> Callable[[np.ndarray], np.ndarray] | None:
+    """A NumPy copy of ``model.normalize`` when it is the z-score of its ``state_mean``/``state_std`` buffers
+    (checked against the model on random states), else None."""
+    mean, std = getattr(model, "state_mean", None), getattr(model, "state_std", None)
+    if not (isinstance(mean, torch.Tensor) and isinstance(std, torch.Tensor)):
+        return None
+    m, sd = mean.detach().numpy().astype(np.float32), std.detach().numpy().astype(np.float32)
+
+    def normalize(s: np.ndarray) -> np.ndarray:
+        return (s - m) / sd
+
+    probe = np.random.default_rng(0).normal(size=(8, m.shape[0])).astype(np.float32) * 2 + m
+    with torch.no_grad():
+        ref = model.normalize(torch.from_numpy(probe)).numpy()
+    return normalize if np.allclose(normalize(probe), ref, atol=1e-5) else None
+
+
+def _numpy_decoder(model: torch.nn.Module, normalize) -> Callable[[np.ndarray, np.ndarray], np.ndarray] | None:
+    """A NumPy copy of ``model.decode`` for the harness's skill model, tanh(decoder(z ++ normalize(s))) with an
+    ``nn.Sequential`` decoder of Linear / BatchNorm1d (eval) / ReLU / LeakyReLU layers.
+
+    Why: decode runs every env step at batch 1, where torch's per-op dispatch costs more than the arithmetic.
+    The copy is checked against ``model.decode`` on random inputs; any other model (or a mismatch) gets None
+    and the agent calls ``model.decode`` itself.
+    """
+    seq = getattr(model, "decoder", None)
+    if normalize is None or not isinstance(seq, torch.nn.Sequential):
+        return None
+    ops: list[tuple] = []
+    for layer in seq:
+        if isinstance(layer, torch.nn.Linear):
+            ops.append(("affine_mm", layer.weight.detach().numpy().T.copy(), layer.bias.detach().numpy().copy()))
+        elif isinstance(layer, torch.nn.BatchNorm1d) and layer.running_mean is not None:
+            scale = (layer.weight.detach() / torch.sqrt(layer.running_var + layer.eps)).numpy()
+            shift = (layer.bias.detach() - layer.running_mean * torch.from_numpy(scale)).numpy()
+            ops.append(("scale", scale.astype(np.float32), shift.astype(np.float32)))
+        elif isinstance(layer, torch.nn.ReLU):
+            ops.append(("leaky", 0.0))
+        elif isinstance(layer, torch.nn.LeakyReLU) and 0.0 <= layer.negative_slope <= 1.0:
+            ops.append(("leaky", float(layer.negative_slope)))
+        else:
+            return None
+
+    def decode(z: np.ndarray, s: np.ndarray) -> np.ndarray:
+        x = np.concatenate([z, normalize(s)], axis=-1)
+        for op in ops:
+            if op[0] == "affine_mm":
+                x = x @ op[1] + op[2]
+            elif op[0] == "scale":
+                x = x * op[1] + op[2]
+            else:
+                x = np.maximum(x, op[1] * x)  # ReLU (slope 0) and LeakyReLU (0 < slope < 1) alike
+        return np.tanh(x).astype(np.float32)
+
+    rng = np.random.default_rng(1)
+    zs = rng.normal(size=(16, int(model.z_dim))).astype(np.float32)
+    ss = (rng.normal(size=(16, int(model.state_dim))) * model.state_std.numpy() + model.state_mean.numpy())
+    ss = ss.astype(np.float32)
+    with torch.no_grad():
+        ref = model.decode(torch.from_numpy(zs), torch.from_numpy(ss)).numpy()
+    try:
+        ok = ref.shape == (16, int(model.action_dim)) and np.allclose(decode(zs, ss), ref, atol=1e-5)
+    except ValueError:  # shapes that do not chain: not the decode formula assumed here
+        ok = False
+    return decode if ok else None
+
+
 # -------------------------------------------------------------------------------------------------
 # The agent
 # -------------------------------------------------------------------------------------------------
@@ -316,6 +383,9 @@ class ReSkillAgent:
         else:
             self._norm_kind = config.normalize_obs
         self._rms = RunningMeanStd(self.ds)
+        # NumPy fast paths for the per-step calls into the skill model (None: call the model itself)
+        self._np_normalize = _numpy_state_normalizer(skill_model) if self._norm_kind == "model" else None
+        self._np_decode = _numpy_decoder(skill_model, _numpy_state_normalizer(skill_model))
 
         hl_seed, res_seed = (int(s) for s in np.random.SeedSequence([self.seed, 0xA6E47]).generate_state(2))
         self.hl = PPO(self.ds, self.dz, config.hl, seed=hl_seed % 2**31)
@@ -352,8 +422,11 @@ class ReSkillAgent:
     def normalize_state(self, s: np.ndarray) -> np.ndarray:
         """The policies' view of a skill state: normalised (model stats or running), clipped to +-10."""
         if self._norm_kind == "model":
-            with torch.no_grad():
-                out = self.skill_model.normalize(torch.from_numpy(s)).numpy()
+            if self._np_normalize is not None:
+                out = self._np_normalize(s)
+            else:
+                with torch.no_grad():
+                    out = self.skill_model.normalize(torch.from_numpy(s)).numpy()
         elif self._norm_kind == "running":
             out = self._rms.normalize(s)
         else:
@@ -380,6 +453,8 @@ class ReSkillAgent:
 
     @torch.no_grad()
     def _decode(self, z: np.ndarray, s: np.ndarray) -> np.ndarray:
+        if self._np_decode is not None:
+            return self._np_decode(z, s)
         return self.skill_model.decode(torch.from_numpy(z).unsqueeze(0), torch.from_numpy(s).unsqueeze(0))[0].numpy()
 
     @torch.no_grad()
