@@ -113,7 +113,7 @@ def describe(spec: SweepSpec, out_dir: Path, store) -> str:
     for level in levels:
         for a in level:
             mark = "exists" if a.exists(store) else "missing"
-            source = a.params.get("task") or ""
+            source = a.params.get("task") or next((d.params.get("task", "") for d in a.deps.values()), "")
             lines.append(f"  [{mark:<7}] {a.kind:<12} {source:<22} needed by {len(users[a.identity()])} trials")
     return "\n".join(lines)
 
