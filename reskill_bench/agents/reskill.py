@@ -24,6 +24,11 @@ optimisers, generators, counters, partial rollouts, the open skill and the curre
 actions; ``load_state_dict`` re-creates the env's exact state by resetting with the episode's seed and
 replaying those actions (MuJoCo is deterministic), then checks the observation matches. So
 ``learn(a); save; load; learn(b)`` equals ``learn(a + b)``.
+
+Speed: per-step acting runs on NumPy copies of the policy weights and, for the harness's skill model, of its
+normaliser and decoder (batch-1 torch calls cost more in dispatch than in arithmetic). Run with
+``OMP_NUM_THREADS=1`` set before NumPy is imported, as the harness's trials do: a multi-threaded OpenBLAS
+makes these batch-1 products several times slower on a busy machine.
 """
 
 from __future__ import annotations
