@@ -1,0 +1,50 @@
+"""The ReSkill agent's training loop (PPO updates included) against raw env stepping, side by side.
+
+    python benchmarks/agent_speed.py [--preset paper|released] [--set key=value ...] [--rounds 3] [--task T]
+
+Rounds alternate random-action stepping on a fresh env of the task with ``agent.learn(rollout_steps)`` (so
+each round holds one update of both levels), and the ratio of medians is printed, in wall time and in this
+process's CPU time (steadier on a shared machine). Target: >= 0.6x. ``--set warmup_steps=0`` measures the
+phase with the residual acting and learning; the default config measures the high-level-only warm-up first.
+The skill model is the harness's class with random weights: its speed does not depend on training.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--task", default="fetch-slippery-push")
+    p.add_argument("--preset", default="paper", choices=["paper", "released"])
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--rounds", type=int, default=3)
+    args = p.parse_args()
+    os.environ.setdefault("OMP_NUM_THREADS", "1")  # before numpy/torch load their thread pools
+
+    import torch
+
+    from reskill_bench.agents.reskill import get_reskill_config, make_reskill_agent
+    from reskill_bench.bench.agent_speed import compare_agent_speed
+    from reskill_bench.skills.config import get_config, parse_overrides
+    from reskill_bench.skills.model import SkillModel
+    from reskill_bench.tasks import get_task
+
+    torch.set_num_threads(1)
+    task = get_task(args.task)
+    torch.manual_seed(0)
+    model = SkillModel(get_config(args.preset), task.skill_state_dim, task.action_dim)
+    cfg = get_reskill_config(args.preset, task=task.name, overrides=parse_overrides(args.overrides))
+    agent = make_reskill_agent(task.make, model, cfg, seed=0)
+    res = compare_agent_speed(agent, task.make, steps=cfg.rollout_steps, rounds=args.rounds)
+    print(f"{task.name} {args.preset} {args.overrides}: rounds of {cfg.rollout_steps} env steps")
+    print(f"  raw env steps/s   {[round(x) for x in res.raw_rounds]}")
+    print(f"  learn env steps/s {[round(x) for x in res.learn_rounds]}")
+    print(f"  ratio {res.ratio:.2f} (wall), {res.cpu_ratio:.2f} (CPU time); gate weight at the end "
+          f"{agent.metrics()['gate_weight']:.3f}")
+
+
+if __name__ == "__main__":
+    main()
