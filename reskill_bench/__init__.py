@@ -3,6 +3,12 @@
 Importing the package registers every task of the suite as a Gymnasium id (``reskill_bench/...-v0``).
 """
 
+import os as _os
+
+# One trial per core is the harness's model: an unset OpenMP pool makes numpy/torch spread every small
+# operation over all cores and slows parallel trials several-fold. Set it yourself to override.
+_os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 __version__ = "0.1.0"
 
 from reskill_bench.tasks import register_gym_ids as _register_gym_ids  # noqa: E402
