@@ -21,6 +21,11 @@ for SAC, none for PPO), and the two are separate artifacts. The exploration std 
 transitions (``sac.learning_starts``) come from the BC policy instead of SB3's uniform random actions, so the
 first experience the critic sees is the demonstrations' behaviour.
 
+Known limitation (measured, benchmarks/sanity_bc_finetune.py): demonstration episodes end when the task
+succeeds, so the cloned policy never sees "hold the block at the goal" states, while success is judged at the
+last step; and the push / pick-and-place mixture is bimodal for an MSE regressor. With 500 demonstrations the
+BC policy reaches the goal in 18 % of demonstration-task episodes but holds it at the last step in 4 %.
+
 Settings: BC fields below (``bc_epochs=...``), ``sac.<field>`` / ``ppo.<field>`` for the RL learner (the
 fields of the ``sac``/``ppo`` methods, e.g. ``sac.learning_starts=1000``); ``net_arch`` is shared by both.
 """
