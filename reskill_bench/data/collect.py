@@ -47,6 +47,8 @@ MIN_STEPS = 11
 #: bump when the collection recipe changes what a given set of parameters produces
 RECIPE_VERSION = 1
 DATASET_KIND = "dataset"
+#: figures of this process's last collection (for the throughput benchmark): CPU seconds the chunks used
+LAST_RUN: dict[str, Any] = {"chunk_cpu_s": 0.0, "workers": 0}
 
 __all__ = ["collect_dataset", "dataset_params", "run_episode", "episode_rng", "throughput_benchmark",
            "MIN_STEPS", "RECIPE_VERSION"]
@@ -130,8 +132,9 @@ def _worker_init(parent_pid: int) -> None:
     threading.Thread(target=watch_parent, daemon=True).start()
 
 
-def _run_chunk(job: tuple[dict, str, int, int]) -> tuple[int, int]:
-    """Collect episodes ``[lo, hi)`` of chunk ``c`` into ``partial``; returns (c, kept)."""
+def _run_chunk(job: tuple[dict, str, int, int]) -> tuple[int, int, float]:
+    """Collect episodes ``[c*size, (c+1)*size)`` into ``partial``; returns (c, kept, CPU seconds used)."""
+    cpu0 = time.process_time()
     params, partial, c, size = job
     from reskill_bench.tasks import get_task
     from reskill_bench.tasks.fetch.demonstrators import get_demonstrator
@@ -167,7 +170,7 @@ def _run_chunk(job: tuple[dict, str, int, int]) -> tuple[int, int]:
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)
-    return c, len(kept)
+    return c, len(kept), time.process_time() - cpu0
 
 
 def _read_chunk(path: Path, names: list[str]) -> list[Episode]:
@@ -259,6 +262,7 @@ def _collect_chunks(params: dict, partial: Path, workers: int, progress: bool) -
 
     n = params["episodes"]
     size = _chunk_size(n)
+    LAST_RUN.update(chunk_cpu_s=0.0, workers=workers)
     done: dict[int, int] = {}
     for p in partial.glob("chunk-*.npz"):
         try:
@@ -293,7 +297,8 @@ def _collect_chunks(params: dict, partial: Path, workers: int, progress: bool) -
         # Estimate: every running chunk keeps all its episodes. Dropped ones are made up afterwards.
         return n - sum(done.values()) - size * len(in_flight) > 0
 
-    def finish(c: int, k: int) -> None:
+    def finish(c: int, k: int, cpu: float) -> None:
+        LAST_RUN["chunk_cpu_s"] += cpu
         done[c] = k
         bar.update(max(0, min(k, n - bar.n)))
         if k == 0 and len(done) > 20 and sum(done.values()) == 0:
@@ -483,9 +488,15 @@ def throughput_benchmark(
                 dt = time.perf_counter() - t0
                 steps = read_metadata(out)["total_steps"]
                 out.unlink()
-                runs.append({"workers": w, "seconds": dt, "eps_per_s": episodes / dt, "steps_per_s": steps / dt})
+                cpu = LAST_RUN["chunk_cpu_s"]
+                # CPU share: chunk CPU time over (wall time x workers). Well under 1 means other load on
+                # the machine took the cores, not that the collection waited on itself.
+                share = cpu / (dt * w)
+                runs.append({"workers": w, "seconds": dt, "eps_per_s": episodes / dt, "steps_per_s": steps / dt,
+                             "chunk_cpu_s": cpu, "cpu_share": share})
                 log(f"{task}: {episodes} episodes, {w} worker(s): {dt:.1f} s, {episodes / dt:.1f} episodes/s, "
-                    f"{steps / dt:.0f} env steps/s")
+                    f"{steps / dt:.0f} env steps/s, {cpu / episodes * 1000:.1f} CPU ms/episode, "
+                    f"CPU share {share:.0%}")
     best = {w: max(r["eps_per_s"] for r in runs if r["workers"] == w) for w in workers}
     ratio = best[workers[-1]] / best[workers[0]]
     log(f"speed-up {workers[-1]} vs {workers[0]} worker(s): {ratio:.2f}x")
