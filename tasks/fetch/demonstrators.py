@@ -38,7 +38,7 @@ from reskill_bench.errors import unknown_name
 
 __all__ = [
     "Demonstrator", "SmoothNoise", "PushDemonstrator", "PickAndPlaceDemonstrator", "HookDemonstrator",
-    "DEMONSTRATORS", "get_demonstrator", "list_demonstrators",
+    "DEMONSTRATORS", "get_demonstrator", "list_demonstrators", "register_demonstrator",
 ]
 
 #: bump when a controller's behaviour changes: datasets in the artifact store are keyed by it
@@ -219,6 +219,7 @@ class PushDemonstrator(_ScriptedBase):
     contact = 0.045
     hover = 0.06
     push_speed = 0.8  # action units (0.8 = 4 cm per step)
+    hold_radius = 0.015  # block this close to the goal (xy): hold still
     steer_gain = 15.0
 
     def _control(self, o, goal):
@@ -245,6 +246,10 @@ class PushDemonstrator(_ScriptedBase):
                 self._go("approach")
             return self._move(grip, behind), CLOSE, 0.3
         # push: drive forwards along u from just behind the block, steering back onto the block-goal line.
+        if dist < self.hold_radius:
+            # There: stop pushing so the block is not carried past the goal (a collected episode ends
+            # at success before this, so only full-horizon runs such as the scripted baseline see it).
+            return np.zeros(3), CLOSE, 0.0
         if lateral > 0.035 or along > -0.01:
             self._go("approach")
             return np.array([0.0, 0.0, 0.5]), CLOSE, 0.3
@@ -434,8 +439,27 @@ DEMONSTRATORS: dict[str, Callable[..., Demonstrator]] = {
 }
 
 
+def register_demonstrator(name: str, factory: Callable[..., Demonstrator]) -> None:
+    """Add a controller under ``name`` (other suites register theirs when their tasks register).
+
+    ``factory(noise=..., **kwargs)`` builds a fresh :class:`Demonstrator`; it should import heavy
+    simulators lazily, since registration happens on ``import reskill_bench``.
+    """
+    if DEMONSTRATORS.get(name, factory) is not factory:
+        raise ValueError(f"demonstrator {name!r} is already registered differently")
+    DEMONSTRATORS[name] = factory
+
+
+def _load_suites() -> None:
+    # Port suites (Meta-World, robosuite, plugins) register their demonstrators with their tasks.
+    from reskill_bench.tasks.registry import _load_suites as load
+
+    load()
+
+
 def list_demonstrators() -> list[str]:
-    """Names of the registered scripted controllers."""
+    """Names of the registered scripted controllers (every suite's)."""
+    _load_suites()
     return list(DEMONSTRATORS)
 
 
@@ -444,6 +468,8 @@ def get_demonstrator(name: str, noise: float = DEFAULT_NOISE, **kwargs) -> Demon
 
     Unknown names raise :class:`~reskill_bench.errors.UserError` naming the close matches.
     """
+    if name not in DEMONSTRATORS:
+        _load_suites()
     if name not in DEMONSTRATORS:
         raise unknown_name("demonstrator", name, DEMONSTRATORS)
     if noise < 0:
