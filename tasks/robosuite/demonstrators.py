@@ -1,0 +1,41 @@
+"""Scripted demonstrators for the robosuite port: the Fetch pick-and-place state machine on the Panda.
+
+The robosuite tasks keep the first 11 observation numbers in the Fetch layout (eef 3, cube 3, cube minus
+eef 3, two finger openings) and the same action semantics (xyz x 5 cm, gripper positive opens), so the
+Fetch :class:`~reskill_bench.tasks.fetch.demonstrators.PickAndPlaceDemonstrator` runs on them; the
+subclasses only retune it for the Panda's OSC arm, which lags its target more than Fetch's mocap does,
+and for robosuite's smaller cubes (4 cm).
+
+* ``robosuite-lift``: grasp the cube and carry it to the goal 6 cm above its start (Lift succeeds above 4 cm).
+* ``robosuite-pick-place``: grasp, carry, put it down at the goal and let go (also Stack's scripted row).
+"""
+
+from __future__ import annotations
+
+from reskill_bench.tasks.fetch.demonstrators import DEFAULT_NOISE, PickAndPlaceDemonstrator
+
+
+class RobosuitePickAndPlace(PickAndPlaceDemonstrator):
+    """Pick-and-place retuned for the Panda under OSC position control."""
+
+    name = "robosuite-pick-place"
+    gain = 8.0  # the OSC target already leads the hand: a softer gain avoids overshoot
+    hover = 0.05
+    carry_clearance = 0.06
+
+
+class RobosuiteLift(RobosuitePickAndPlace):
+    """Grasp and lift: the same machine with a goal in the air (it never reaches ``release``)."""
+
+    name = "robosuite-lift"
+
+
+def make_pick_place(noise: float = DEFAULT_NOISE, **kwargs) -> RobosuitePickAndPlace:
+    return RobosuitePickAndPlace(noise=noise, **kwargs)
+
+
+def make_lift(noise: float = DEFAULT_NOISE, **kwargs) -> RobosuiteLift:
+    return RobosuiteLift(noise=noise, **kwargs)
+
+
+FACTORIES = {"robosuite-lift": make_lift, "robosuite-pick-place": make_pick_place}
