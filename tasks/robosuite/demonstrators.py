@@ -12,6 +12,8 @@ and for robosuite's smaller cubes (4 cm).
 
 from __future__ import annotations
 
+import numpy as np
+
 from reskill_bench.tasks.fetch.demonstrators import DEFAULT_NOISE, PickAndPlaceDemonstrator
 
 
@@ -22,6 +24,14 @@ class RobosuitePickAndPlace(PickAndPlaceDemonstrator):
     gain = 8.0  # the OSC target already leads the hand: a softer gain avoids overshoot
     hover = 0.05
     carry_clearance = 0.06
+    #: how far below the cube centre the descent aims: the OSC arm stops short of its target (gravity,
+    #: finite gain), and a grasp 1.5 cm high holds only the cube's top edge
+    grasp_depth = 0.015
+
+    def _move(self, grip, target, speed=None):
+        if self._phase in ("descend", "grasp"):
+            target = np.asarray(target, dtype=np.float64) - [0.0, 0.0, self.grasp_depth]
+        return super()._move(grip, target, speed)
 
 
 class RobosuiteLift(RobosuitePickAndPlace):
