@@ -33,9 +33,10 @@ def steps_per_second(env: gym.Env, steps: int, rng: np.random.Generator) -> floa
     return steps / (time.perf_counter() - start)
 
 
-def compare(env_ids: dict[str, str], steps: int = 1000, rounds: int = 5, seed: int = 0) -> list[SpeedResult]:
-    """Median steps/s of each ``gym.make(id)`` over interleaved rounds."""
-    envs = {name: gym.make(env_id) for name, env_id in env_ids.items()}
+def compare(env_ids: dict, steps: int = 1000, rounds: int = 5, seed: int = 0) -> list[SpeedResult]:
+    """Median steps/s of each ``gym.make(id)`` (or of each zero-argument env constructor) over interleaved
+    rounds."""
+    envs = {name: env_id() if callable(env_id) else gym.make(env_id) for name, env_id in env_ids.items()}
     for env in envs.values():
         env.reset(seed=seed)
         steps_per_second(env, 50, np.random.default_rng(seed))  # warm up caches and the env checker

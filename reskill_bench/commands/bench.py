@@ -12,6 +12,8 @@ EXAMPLES = """examples:
   reskill-bench bench env                         # stock FetchPush-v4 vs the harness's push-equivalent
   reskill-bench bench env --task fetch-complex-hook --steps 2000 --rounds 3
   reskill-bench bench env --all                   # every registered task against stock FetchPush-v4
+  reskill-bench bench env --suite metaworld       # the Meta-World port against raw Meta-World/MT1 push-v3
+  reskill-bench bench env --suite robosuite --steps 200 --rounds 3   # robosuite port and its settings
 """
 
 
@@ -26,6 +28,10 @@ def register(subparsers) -> None:
     e.add_argument("--steps", type=int, default=1000, help="env steps per round (default 1000)")
     e.add_argument("--rounds", type=int, default=5, help="interleaved rounds; medians are reported (default 5)")
     e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--suite", choices=("fetch", "metaworld", "robosuite"), default="fetch",
+                   help="reference env and tasks: fetch (stock FetchPush-v4), metaworld (raw Meta-World/MT1 "
+                        "push-v3 vs every Meta-World task), robosuite (the port's Lift vs its costlier settings "
+                        "and every robosuite task)")
     e.set_defaults(func=run_env)
 
 
@@ -37,10 +43,21 @@ def run_env(args: argparse.Namespace) -> int:
     gym.register_envs(gymnasium_robotics)
     tasks = list_tasks() if args.all else [get_task(args.task)]
     ids = {"stock FetchPush-v4": "FetchPush-v4", **{t.name: t.gym_id for t in tasks}}
+    if args.suite == "metaworld":
+        import metaworld  # noqa: F401  (registers Meta-World/MT1)
+
+        ids = {"raw Meta-World/MT1 push-v3": lambda: gym.make("Meta-World/MT1", env_name="push-v3"),
+               **{t.name: t.gym_id for t in list_tasks(suite="metaworld")}}
+    elif args.suite == "robosuite":
+        lift = get_task("robosuite-lift")
+        ids = {"robosuite-lift (20 Hz, soft reset)": lift.gym_id,
+               "robosuite-lift hard reset": lambda: gym.make(lift.gym_id, hard_reset=True),
+               "robosuite-lift 10 Hz": lambda: gym.make(lift.gym_id, control_freq=10),
+               **{t.name: t.gym_id for t in list_tasks(suite="robosuite")[1:]}}
     print(f"stepping {len(ids)} envs, {args.rounds} interleaved rounds of {args.steps} random-action steps ...")
     results = compare(ids, steps=args.steps, rounds=args.rounds, seed=args.seed)
     base = results[0].steps_per_s
-    print(f"{'env':<28} {'steps/s':>9} {'x stock':>8}")
+    print(f"{'env':<36} {'steps/s':>9} {'x first':>8}")
     for r in results:
-        print(f"{r.name:<28} {r.steps_per_s:>9.0f} {r.steps_per_s / base:>7.2f}x")
+        print(f"{r.name:<36} {r.steps_per_s:>9.0f} {r.steps_per_s / base:>7.2f}x")
     return 0
