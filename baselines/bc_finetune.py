@@ -306,16 +306,9 @@ class BCFinetune(Method):
         return BCConfig(epochs=epochs, lr=m.bc_lr, batch_size=m.bc_batch_size, seed=settings.seed)
 
     def artifacts(self, task, config: BCFinetuneConfig, settings: ArtifactSettings) -> dict[str, ArtifactSpec]:
-        from reskill_bench.data.collect import collect_dataset, dataset_params
+        from reskill_bench.data.collect import demonstration_dataset
 
-        if task.skills_from is None:
-            raise UserError(f"task {task.name} names no demonstration task to clone behaviour from")
-        source = task.skills_from
-        dataset = ArtifactSpec(
-            kind="dataset", params=dataset_params(source, settings.dataset_episodes, settings.seed),
-            resolver=lambda store, deps: collect_dataset(source, settings.dataset_episodes, seed=settings.seed,
-                                                         workers=settings.dataset_workers, store=store),
-        )
+        dataset = demonstration_dataset(task, settings, purpose="clone behaviour from")
         bc = self.bc_config(config, settings)
         arch, squash = list(config.method.net_arch), config.method.rl == "sac"
         policy = ArtifactSpec(

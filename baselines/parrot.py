@@ -27,7 +27,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import tempfile
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -43,6 +42,7 @@ from torch.nn import functional as F
 
 from reskill_bench.baselines.sb3 import SB3Agent, flat_obs
 from reskill_bench.errors import UserError
+from reskill_bench.io import atomic_torch_save
 from reskill_bench.methods import ArtifactSettings, ArtifactSpec, Method
 
 FLOW_KIND = "parrot-flow"
@@ -200,14 +200,7 @@ def save_flow(flow: ParrotFlow, path: Path, meta: Mapping[str, Any] | None = Non
     payload = {"format": CHECKPOINT_FORMAT, "version": RECIPE_VERSION, "config": flow.config.to_dict(),
                "state_dim": flow.state_dim, "action_dim": flow.action_dim,
                "state_dict": {k: v.detach().cpu() for k, v in flow.state_dict().items()}, "meta": dict(meta or {})}
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        torch.save(payload, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_torch_save(payload, path)
 
 
 def load_flow(path: str | os.PathLike) -> ParrotFlow:
@@ -340,17 +333,6 @@ class ParrotAgent(SB3Agent):
         return self.wrapper.prior_action(u, obs)
 
 
-def dataset_spec(task, settings: ArtifactSettings) -> ArtifactSpec:
-    """The demonstration dataset of ``task.skills_from``: the same store artifact ReSkill uses."""
-    from reskill_bench.data.collect import collect_dataset, dataset_params
-
-    if task.skills_from is None:
-        raise UserError(f"task {task.name} names no demonstration task to learn a prior from")
-    source = task.skills_from
-    return ArtifactSpec(
-        kind="dataset", params=dataset_params(source, settings.dataset_episodes, settings.seed),
-        resolver=lambda store, deps: collect_dataset(source, settings.dataset_episodes, seed=settings.seed,
-                                                     workers=settings.dataset_workers, store=store, progress=False))
 
 
 class Parrot(Method):
@@ -362,7 +344,9 @@ class Parrot(Method):
 
     def artifacts(self, task, config: ParrotConfig, settings: ArtifactSettings) -> dict[str, ArtifactSpec]:
         flow_cfg = config.flow_config(settings.skill_epochs)
-        dataset = dataset_spec(task, settings)
+        from reskill_bench.data.collect import demonstration_dataset
+
+        dataset = demonstration_dataset(task, settings, purpose="learn a prior from")
         flow = ArtifactSpec(kind=FLOW_KIND, params={"recipe_version": RECIPE_VERSION, "config": flow_cfg.to_dict()},
                             deps={"dataset": dataset}, build=lambda out, deps: _build_flow(out, deps, flow_cfg))
         return {"dataset": dataset, "parrot_flow": flow}

@@ -33,7 +33,6 @@ import copy
 import dataclasses
 import math
 import os
-import tempfile
 import time
 from collections import deque
 from collections.abc import Callable, Mapping
@@ -47,6 +46,7 @@ from torch import Tensor, nn
 from torch.nn import functional as F
 
 from reskill_bench.errors import UserError
+from reskill_bench.io import atomic_torch_save
 from reskill_bench.methods import ArtifactSettings, ArtifactSpec, Method
 from reskill_bench.skills.model import _mlp
 
@@ -233,14 +233,7 @@ def save_spirl_model(model: SpirlModel, path: Path, meta: Mapping[str, Any] | No
     payload = {"format": CHECKPOINT_FORMAT, "version": RECIPE_VERSION, "config": model.config.to_dict(),
                "state_dim": model.state_dim, "action_dim": model.action_dim,
                "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()}, "meta": dict(meta or {})}
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        torch.save(payload, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_torch_save(payload, path)
 
 
 def load_spirl_model(path: str | os.PathLike) -> SpirlModel:
@@ -625,17 +618,6 @@ class SpirlAgent:
 # -------------------------------------------------------------------------------------------------
 # The method
 # -------------------------------------------------------------------------------------------------
-def dataset_spec(task, settings: ArtifactSettings) -> ArtifactSpec:
-    """The demonstration dataset of ``task.skills_from``: the same store artifact ReSkill uses."""
-    from reskill_bench.data.collect import collect_dataset, dataset_params
-
-    if task.skills_from is None:
-        raise UserError(f"task {task.name} names no demonstration task to learn skills from")
-    source = task.skills_from
-    return ArtifactSpec(
-        kind="dataset", params=dataset_params(source, settings.dataset_episodes, settings.seed),
-        resolver=lambda store, deps: collect_dataset(source, settings.dataset_episodes, seed=settings.seed,
-                                                     workers=settings.dataset_workers, store=store, progress=False))
 
 
 class Spirl(Method):
@@ -647,7 +629,9 @@ class Spirl(Method):
 
     def artifacts(self, task, config: SpirlConfig, settings: ArtifactSettings) -> dict[str, ArtifactSpec]:
         skills = config.skill_config(settings.skill_epochs)
-        dataset = dataset_spec(task, settings)
+        from reskill_bench.data.collect import demonstration_dataset
+
+        dataset = demonstration_dataset(task, settings, purpose="learn skills from")
         model = ArtifactSpec(kind=MODEL_KIND, params={"recipe_version": RECIPE_VERSION, "config": skills.to_dict()},
                              deps={"dataset": dataset}, build=lambda out, deps: _build_model(out, deps, skills))
         return {"dataset": dataset, "spirl_model": model}

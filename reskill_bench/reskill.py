@@ -57,22 +57,14 @@ class ReSkill(Method):
                                   skills=get_config(preset, skill_over))
 
     def artifacts(self, task, config: ReSkillTrialConfig, settings: ArtifactSettings) -> dict[str, ArtifactSpec]:
-        from reskill_bench.data.collect import collect_dataset, dataset_params
+        from reskill_bench.data.collect import demonstration_dataset
         from reskill_bench.skills.build import build_skill_model
 
-        if task.skills_from is None:
-            raise UserError(f"task {task.name} names no demonstration task to learn skills from")
         skills = config.skills
         if settings.skill_epochs is not None:
             skills = dataclasses.replace(skills, epochs=settings.skill_epochs)
-        source = task.skills_from
-        data_params = dataset_params(source, settings.dataset_episodes, settings.seed)
-        dataset = ArtifactSpec(
-            kind="dataset", params=data_params,
-            resolver=lambda store, deps: collect_dataset(source, settings.dataset_episodes, seed=settings.seed,
-                                                         workers=settings.dataset_workers, store=store),
-            probe=lambda store: _dataset_file(store, data_params) is not None,
-        )
+        dataset = demonstration_dataset(task, settings)
+        data_params = dict(dataset.params)
         model = ArtifactSpec(
             kind="skill-model", params={"model": "reskill", "config": dataclasses.asdict(skills)},
             deps={"dataset": dataset},
@@ -104,18 +96,11 @@ class ReSkillNoPrior(ReSkill):
     fixed = METHOD_OVERRIDES["reskill-no-prior"]
 
 
-def _dataset_file(store, params) -> Path | None:
-    from reskill_bench.data.collect import DATASET_KIND, RECIPE_VERSION
-    from reskill_bench.data.dataset import DATA_FILE
-
-    key = store.key(DATASET_KIND, params, RECIPE_VERSION)
-    return store.path(DATASET_KIND, key) / DATA_FILE if store.exists(DATASET_KIND, key) else None
-
-
 def _skill_model_exists(store, data_params, skills: SkillConfig) -> bool:
+    from reskill_bench.data.collect import stored_dataset_file
     from reskill_bench.skills import build
 
-    data = _dataset_file(store, data_params)
+    data = stored_dataset_file(store, data_params)
     if data is None:
         return False
     params = build.artifact_params("reskill", build.dataset_hash(data), skills)

@@ -39,7 +39,6 @@ import numpy as np
 import pydantic
 import torch
 
-from reskill_bench import __version__
 from reskill_bench.errors import UserError
 from reskill_bench.io import atomic_write_bytes, atomic_write_csv, atomic_write_json, atomic_write_text, read_json
 from reskill_bench.methods import ARTIFACT_PROFILES, ArtifactSettings, ArtifactSpec, Method, get_method

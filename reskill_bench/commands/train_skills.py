@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import shutil
-import tempfile
-import os
 from pathlib import Path
 
 from reskill_bench.errors import UserError, unknown_name
+from reskill_bench.io import atomic_copy
 
 EPILOG = """\
 examples:
@@ -44,18 +42,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _copy_atomic(src: Path, dst: Path) -> None:
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=dst.parent, prefix=f".{dst.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        shutil.copyfile(src, tmp)
-        os.replace(tmp, dst)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def run(args: argparse.Namespace) -> int:
     import torch
 
@@ -86,6 +72,6 @@ def run(args: argparse.Namespace) -> int:
               f"val flow NLL {final.get('val_flow_nll', float('nan')):.3f}  "
               f"{manifest.get('s_per_epoch', float('nan')):.1f} s/epoch")
     if args.out:
-        _copy_atomic(path / MODEL_FILE, Path(args.out).expanduser())
+        atomic_copy(path / MODEL_FILE, Path(args.out).expanduser())
         print(f"  copied to {args.out}")
     return 0

@@ -501,3 +501,33 @@ def throughput_benchmark(
     ratio = best[workers[-1]] / best[workers[0]]
     log(f"speed-up {workers[-1]} vs {workers[0]} worker(s): {ratio:.2f}x")
     return {"task": task, "episodes": episodes, "runs": runs, "best": best, "ratio": ratio}
+
+
+# -------------------------------------------------------------------------------------------------
+# The dataset as a method's artifact
+# -------------------------------------------------------------------------------------------------
+def stored_dataset_file(store: ArtifactStore, params: dict[str, Any]) -> Path | None:
+    """The data file of the complete store dataset with these :func:`dataset_params`, or None."""
+    key = store.key(DATASET_KIND, params, RECIPE_VERSION)
+    return store.path(DATASET_KIND, key) / DATA_FILE if store.exists(DATASET_KIND, key) else None
+
+
+def demonstration_dataset(task, settings, *, purpose: str = "learn skills from"):
+    """The :class:`~reskill_bench.methods.ArtifactSpec` of the demonstrations of ``task.skills_from``.
+
+    Every method that learns from demonstrations (ReSkill, SPiRL, PARROT, BC) asks for this one spec, so
+    one dataset per (demonstration task, size, seed) serves them all, and ``reskill-bench collect`` with the
+    same parameters fills the same store entry.
+    """
+    from reskill_bench.methods import ArtifactSpec
+
+    if task.skills_from is None:
+        raise UserError(f"task {task.name} names no demonstration task to {purpose}")
+    source = task.skills_from
+    params = dataset_params(source, settings.dataset_episodes, settings.seed)
+    return ArtifactSpec(
+        kind=DATASET_KIND, params=params,
+        resolver=lambda store, deps: collect_dataset(source, settings.dataset_episodes, seed=settings.seed,
+                                                     workers=settings.dataset_workers, store=store, progress=False),
+        probe=lambda store: stored_dataset_file(store, params) is not None,
+    )

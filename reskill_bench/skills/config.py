@@ -7,7 +7,7 @@ field can be overridden from the command line with ``--set key=value``.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from reskill_bench.errors import UserError, close_matches

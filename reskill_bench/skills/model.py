@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +21,7 @@ import zuko
 from torch import Tensor, nn
 
 from reskill_bench.errors import UserError
+from reskill_bench.io import atomic_torch_save
 from reskill_bench.skills.config import SkillConfig
 
 CHECKPOINT_FORMAT = "reskill-bench/skill-model"
@@ -171,14 +171,7 @@ def save_skill_model(model: SkillModel, path: str | os.PathLike, meta: dict[str,
         "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
         "meta": dict(meta or {}),
     }
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        torch.save(payload, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_torch_save(payload, path)
     return path
 
 
