@@ -67,6 +67,12 @@ def success_curves(rep: Report, plt, reps: int, seed: int):
             runs = rep.complete(task, label)
             if not runs:
                 continue
+            if all(len(r.steps) == 1 for r in runs):
+                # evaluation-only methods (scripted) have one evaluation: a level, drawn across the grid
+                e = stats.iqm_ci([np.array([r.success[0] for r in runs])], reps=reps, seed=seed)
+                ax.axhline(e.value, color=_color(rep, label), lw=1.5, ls="--",
+                           label=f"{label} (n={len(runs)}, evaluation only)")
+                continue
             curves = np.stack([align(r.steps, r.success, grid) for r in runs])  # (runs, grid)
             mid, lo, hi = (np.full(grid.size, np.nan) for _ in range(3))
             for j in range(grid.size):
