@@ -113,9 +113,14 @@ def describe(spec: SweepSpec, out_dir: Path, store) -> str:
     for level in levels:
         for a in level:
             mark = "exists" if a.exists(store) else "missing"
-            source = a.params.get("task") or next((d.params.get("task", "") for d in a.deps.values()), "")
+            source = _source(a)
             lines.append(f"  [{mark:<7}] {a.kind:<12} {source:<22} needed by {len(users[a.identity()])} trials")
     return "\n".join(lines)
+
+
+def _source(spec: ArtifactSpec) -> str:
+    """The task an artifact comes from (its own, or its first dependency's), for listings."""
+    return spec.params.get("task") or next((_source(d) for d in spec.deps.values()), "")
 
 
 # -------------------------------------------------------------------------------------------------
@@ -218,8 +223,7 @@ def _build_artifacts(ray, trials, store, cache: Path, result: SweepResult, log) 
         missing = [a for a in level if not a.exists(store)]
         if not missing:
             continue
-        log(f"building {len(missing)} artifact(s): " + ", ".join(f"{a.kind}({a.params.get('task', '')})"
-                                                                  for a in missing))
+        log(f"building {len(missing)} artifact(s): " + ", ".join(f"{a.kind}({_source(a)})" for a in missing))
         refs = {remote.options(num_cpus=1).remote(a, str(cache)): a for a in missing}
         for ref, a in refs.items():
             try:
