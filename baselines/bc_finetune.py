@@ -41,14 +41,13 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import pydantic
 import torch
 from stable_baselines3 import PPO, SAC
 from torch import nn
 
 from reskill_bench.baselines.sb3 import PPOConfig, SACConfig, SB3Agent
 from reskill_bench.errors import UserError, close_matches, unknown_name
-from reskill_bench.methods import ArtifactSettings, ArtifactSpec, Method
+from reskill_bench.methods import ArtifactSettings, ArtifactSpec, Method, check_setting_names, validate_settings
 
 KIND = "bc-policy"
 #: bump when the BC recipe's output changes for the same parameters
@@ -267,15 +266,10 @@ class BCFinetune(Method):
 
     def make_config(self, overrides: Mapping[str, Any] | None = None, task: str | None = None) -> BCFinetuneConfig:
         overrides = dict(overrides or {})
-        own = {f.name for f in dataclasses.fields(BCFinetuneSettings)}
         mine = {k: v for k, v in overrides.items() if "." not in k}
-        for key in mine:
-            if key not in own:
-                hint = close_matches(key, own)
-                raise UserError(f"method {self.name} has no setting {key!r}"
-                                + (f"; did you mean {', '.join(map(repr, hint))}?" if hint else "")
-                                + f" (settings: {', '.join(sorted(own))}, sac.<field>, ppo.<field>)")
-        settings = _validate(self.name, BCFinetuneSettings, mine)
+        check_setting_names(self.name, mine, {f.name for f in dataclasses.fields(BCFinetuneSettings)},
+                            also=", sac.<field>, ppo.<field>")
+        settings = validate_settings(self.name, BCFinetuneSettings, mine)
         if settings.rl not in RL_ALGOS:
             raise unknown_name(f"rl of method {self.name}", settings.rl, RL_ALGOS)
         rl_cls = SACConfig if settings.rl == "sac" else PPOConfig
@@ -297,7 +291,7 @@ class BCFinetune(Method):
                                 + (f"; did you mean {', '.join(prefix + '.' + h for h in hint)}?" if hint else ""))
             rl_over[sub] = value
         rl_over["net_arch"] = list(settings.net_arch)
-        return BCFinetuneConfig(method=settings, rl_config=_validate(self.name, rl_cls, rl_over))
+        return BCFinetuneConfig(method=settings, rl_config=validate_settings(self.name, rl_cls, rl_over))
 
     @staticmethod
     def bc_config(config: BCFinetuneConfig, settings: ArtifactSettings) -> BCConfig:
@@ -337,11 +331,3 @@ class BCFinetune(Method):
         load_into_sb3(model, policy, rl, config.method.log_std_init)
         return BCAgent(model, rl, env.unwrapped.skill_state)
 
-
-def _validate(name: str, cls: type, values: Mapping[str, Any]):
-    try:
-        return pydantic.TypeAdapter(cls).validate_python(dict(values))
-    except pydantic.ValidationError as exc:
-        err = exc.errors()[0]
-        loc = ".".join(str(p) for p in err["loc"])
-        raise UserError(f"method {name}: setting {loc}: {err['msg']}") from None

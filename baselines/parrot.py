@@ -40,7 +40,7 @@ import zuko
 from torch import Tensor, nn
 from torch.nn import functional as F
 
-from reskill_bench.baselines.sb3 import SB3Agent, flat_obs
+from reskill_bench.baselines.sb3 import SACConfig, SB3Agent, flat_obs
 from reskill_bench.errors import UserError
 from reskill_bench.io import atomic_torch_save
 from reskill_bench.methods import ArtifactSettings, ArtifactSpec, Method
@@ -80,9 +80,9 @@ class ParrotFlowConfig:
 
 
 @dataclass
-class ParrotConfig:
-    """PARROT's settings (``--set key=value``): the flow's (``flow_*``), the noise mapping's margin and
-    SB3 SAC's (METHODS.md's SAC values: batch 256, gamma 0.99, tau 5e-3, lr 3e-4, 2 critics)."""
+class ParrotConfig(SACConfig):
+    """PARROT's settings (``--set key=value``): the flow's (``flow_*``), the noise mapping's margin, and
+    every SB3 SAC setting of the ``sac`` baseline (inherited: METHODS.md's SAC values)."""
 
     flow_layers: int = 4
     flow_hidden: list[int] = field(default_factory=lambda: [256, 256])
@@ -92,15 +92,6 @@ class ParrotConfig:
     flow_edge: float = 1e-3
     flow_dither: float = 0.1
     noise_margin: float = 0.05  # u in [-1, 1] -> z = Phi^-1(margin + (1 - 2 margin)(u + 1)/2)
-    learning_rate: float = 3e-4
-    buffer_size: int = 1_000_000
-    batch_size: int = 256
-    gamma: float = 0.99
-    tau: float = 5e-3
-    learning_starts: int = 5_000
-    train_freq: int = 1
-    gradient_steps: int = 1
-    net_arch: list[int] = field(default_factory=lambda: [256, 256])
 
     def __post_init__(self) -> None:
         problems = []
@@ -124,9 +115,7 @@ class ParrotConfig:
                                 edge=self.flow_edge, dither=self.flow_dither)
 
     def sac_kwargs(self) -> dict[str, Any]:
-        keys = ("learning_rate", "buffer_size", "batch_size", "gamma", "tau", "learning_starts", "train_freq",
-                "gradient_steps")
-        return {k: getattr(self, k) for k in keys}
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(SACConfig) if f.name != "net_arch"}
 
 
 # -------------------------------------------------------------------------------------------------
@@ -333,8 +322,6 @@ class ParrotAgent(SB3Agent):
         return self.wrapper.prior_action(u, obs)
 
 
-
-
 class Parrot(Method):
     name = "parrot"
     description = ("PARROT: single-step state-conditioned RealNVP behavioural prior; SAC (SB3) acts in its "
@@ -343,9 +330,9 @@ class Parrot(Method):
     requires = ("dataset", FLOW_KIND)
 
     def artifacts(self, task, config: ParrotConfig, settings: ArtifactSettings) -> dict[str, ArtifactSpec]:
-        flow_cfg = config.flow_config(settings.skill_epochs)
         from reskill_bench.data.collect import demonstration_dataset
 
+        flow_cfg = config.flow_config(settings.skill_epochs)
         dataset = demonstration_dataset(task, settings, purpose="learn a prior from")
         flow = ArtifactSpec(kind=FLOW_KIND, params={"recipe_version": RECIPE_VERSION, "config": flow_cfg.to_dict()},
                             deps={"dataset": dataset}, build=lambda out, deps: _build_flow(out, deps, flow_cfg))

@@ -628,9 +628,9 @@ class Spirl(Method):
     requires = ("dataset", MODEL_KIND)
 
     def artifacts(self, task, config: SpirlConfig, settings: ArtifactSettings) -> dict[str, ArtifactSpec]:
-        skills = config.skill_config(settings.skill_epochs)
         from reskill_bench.data.collect import demonstration_dataset
 
+        skills = config.skill_config(settings.skill_epochs)
         dataset = demonstration_dataset(task, settings, purpose="learn skills from")
         model = ArtifactSpec(kind=MODEL_KIND, params={"recipe_version": RECIPE_VERSION, "config": skills.to_dict()},
                              deps={"dataset": dataset}, build=lambda out, deps: _build_model(out, deps, skills))

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -115,20 +115,9 @@ class Method:
             if preset not in self.presets:
                 raise unknown_name(f"preset of method {self.name}", str(preset), self.presets)
             values.update(self.presets[preset])
-        fields = {f.name for f in dataclasses.fields(self.config_class)}
-        for key in overrides:
-            if key not in fields:
-                hint = close_matches(key, fields)
-                raise UserError(f"method {self.name} has no setting {key!r}"
-                                + (f"; did you mean {', '.join(map(repr, hint))}?" if hint else "")
-                                + f" (settings: {', '.join(sorted(fields))})")
+        check_setting_names(self.name, overrides, {f.name for f in dataclasses.fields(self.config_class)})
         values.update(overrides)
-        try:
-            return pydantic.TypeAdapter(self.config_class).validate_python(values)
-        except pydantic.ValidationError as exc:
-            err = exc.errors()[0]
-            loc = ".".join(str(p) for p in err["loc"])
-            raise UserError(f"method {self.name}: setting {loc}: {err['msg']}") from None
+        return validate_settings(self.name, self.config_class, values)
 
     def artifacts(self, task: TaskSpec, config: Any, settings: ArtifactSettings) -> dict[str, ArtifactSpec]:
         """Offline prerequisites by name (default: none)."""
@@ -137,6 +126,28 @@ class Method:
     def build_agent(self, task: TaskSpec, config: Any, seed: int, artifacts: Mapping[str, Path],
                     env_fn: Callable[[], gym.Env]) -> Agent:
         raise NotImplementedError
+
+
+def check_setting_names(method: str, keys: Iterable[str], allowed: Iterable[str], also: str = "") -> None:
+    """A UserError naming the first of ``keys`` that is not an ``allowed`` setting, with close matches;
+    ``also`` is appended to the listed settings (e.g. ", sac.<field>")."""
+    allowed = set(allowed)
+    for key in keys:
+        if key not in allowed:
+            hint = close_matches(key, allowed)
+            raise UserError(f"method {method} has no setting {key!r}"
+                            + (f"; did you mean {', '.join(map(repr, hint))}?" if hint else "")
+                            + f" (settings: {', '.join(sorted(allowed))}{also})")
+
+
+def validate_settings(method: str, config_class: type, values: Mapping[str, Any]) -> Any:
+    """``values`` validated and coerced into ``config_class`` (a dataclass); a bad value is one UserError line."""
+    try:
+        return pydantic.TypeAdapter(config_class).validate_python(dict(values))
+    except pydantic.ValidationError as exc:
+        err = exc.errors()[0]
+        loc = ".".join(str(p) for p in err["loc"])
+        raise UserError(f"method {method}: setting {loc}: {err['msg']}") from None
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
-# Sized for one 2-core machine in about an hour from a fresh cache: collecting the 10,000-episode dataset
-# (~3 min at 2 workers), training the skill model (20 epochs, ~25-80 s each depending on load), then nine
-# learning trials two at a time (~35 min) and the scripted rows. What it can say at this
+# Sized for one 2-core machine in under an hour from a fresh cache (an estimate from its parts): collecting
+# the 10,000-episode dataset (~3 min at 2 workers' measured 56 episodes/s), training the skill model (20
+# epochs, 25-84 s each measured, by load), then the 12 trials, 23 min measured with both artifacts cached. What it can say at this
 # scale: whether skills from the 10,000-episode demonstration set give ReSkill early successes on Slippery
 # Push where flat PPO from scratch has none, whether the residual matters in the first 150k steps, how
 # often early skills are "meaningful", and how far the shift hurts the scripted push controller itself.

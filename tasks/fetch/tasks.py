@@ -185,8 +185,8 @@ class FetchComplexHookEnv(FetchHookEnv):
     8-9 small fixed bumps on the table. Object starts at x = 1.8 +- 0.05, y = 0.75 +- 0.05; the goal is
     (1.65, 0.75, 0.42). Success: object within 5 cm of the goal.
 
-    The object's geometry is part of the model, so each reset samples a scene and recompiles it (about
-    70 ms, once per 100-step episode); the robot's settled start is reused, not recomputed.
+    The object's geometry is part of the model, so each reset samples a scene and recompiles it
+    (70-95 ms measured, once per 100-step episode); the robot's settled start is reused, not recomputed.
     """
 
     shapes = ("box", "cylinder", "sphere")
