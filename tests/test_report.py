@@ -302,3 +302,17 @@ def test_default_out_is_the_results_dir_and_runs_are_untouched(tmp_path):
     assert main(["report", str(root), "--no-plots", "--reps", "20"]) == 0
     assert (root / "tables" / "main.md").is_file() and (root / "tables" / "runs.md").is_file()
     assert runs_digest() == before
+
+
+def test_report_does_not_import_heavy_modules(sweep, tmp_path):
+    """The report's peak memory is mostly imports: torch alone is ~500 MB resident, and the CLI builds every
+    verb's parser, so a verb module importing torch (or Ray, TensorBoard) at its top costs every report."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from reskill_bench.cli import main; "
+            f"rc = main(['report', {str(sweep)!r}, '--out', {str(tmp_path)!r}, '--no-plots', '--reps', '10']); "
+            "print(rc, sorted(m for m in ('torch', 'ray', 'tensorboard', 'stable_baselines3') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split("\n")[-2] == "0 []"

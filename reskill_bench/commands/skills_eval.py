@@ -10,7 +10,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
 from reskill_bench.errors import UserError
 from reskill_bench.io import atomic_write_json
@@ -169,6 +168,8 @@ def _print_human(r: dict[str, Any]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import torch  # here, not at the top: building the CLI's parser must not pay torch's ~500 MB
+
     torch.set_num_threads(1)  # one env, batch-1 decoding: more threads only cost
     result = evaluate_skills(args.model, args.task, samples=args.samples,
                              skills_per_episode=args.skills_per_episode, threshold=args.threshold,
