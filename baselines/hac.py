@@ -48,23 +48,30 @@ from torch import nn
 from reskill_bench.errors import UserError
 from reskill_bench.methods import Method
 
-SUBGOAL_DIM = 6  # gripper xyz ++ object xyz: observation[:6] in every Fetch task's layout
+SUBGOAL_DIM = 6  # gripper xyz ++ object xyz: observation[:6] in every Fetch task's layout with an object
 STOCK_TABLE = ((1.3, 0.75, 0.2), (0.25, 0.35, 0.2))  # FetchPush-v4's table (centre, half-size)
 
 
-def subgoal_of(observation: np.ndarray) -> np.ndarray:
-    """The subgoal-space projection of an observation (or a batch): gripper and object positions."""
-    return observation[..., :SUBGOAL_DIM]
+def subgoal_dim(env) -> int:
+    """Size of the subgoal space: gripper xyz, plus the object's xyz when the task has one (FetchReach has
+    none: its ``observation[3:6]`` are finger and velocity readings, not a position)."""
+    return SUBGOAL_DIM if getattr(env.unwrapped, "has_object", True) else 3
+
+
+def subgoal_of(observation: np.ndarray, dim: int = SUBGOAL_DIM) -> np.ndarray:
+    """The subgoal-space projection of an observation (or a batch): gripper (and object) positions."""
+    return observation[..., :dim]
 
 
 def subgoal_bounds(env) -> tuple[np.ndarray, np.ndarray]:
-    """(low, high) of the subgoal space: the table's footprint, z from its top to 0.4 m above, for both
-    the gripper and the object."""
+    """(low, high) of the subgoal space: the table's footprint, z from its top to 0.4 m above, for the
+    gripper and (when there is one) the object."""
     centre, half = getattr(env.unwrapped, "table", None) or STOCK_TABLE
     top = centre[2] + half[2]
     low = np.array([centre[0] - half[0], centre[1] - half[1], top])
     high = np.array([centre[0] + half[0], centre[1] + half[1], top + 0.4])
-    return np.tile(low, 2).astype(np.float32), np.tile(high, 2).astype(np.float32)
+    reps = subgoal_dim(env) // 3
+    return np.tile(low, reps).astype(np.float32), np.tile(high, reps).astype(np.float32)
 
 
 # -------------------------------------------------------------------------------------------------
@@ -123,7 +130,7 @@ def low_level_transitions(obs: np.ndarray, actions: np.ndarray, next_obs: np.nda
                           threshold: float, n_goals: int, rng: np.random.Generator) -> list[dict[str, Any]]:
     """Level 0's transitions of one subgoal attempt: each step with the subgoal, then with ``n_goals``
     hindsight goals (subgoal-space states reached later in the attempt), rewards recomputed."""
-    reached = subgoal_of(next_obs)
+    reached = subgoal_of(next_obs, len(subgoal))
     rows = []
 
     def row(t, goal):
@@ -152,7 +159,7 @@ def high_level_transitions(steps: list[dict[str, Any]], goal: np.ndarray, goal_r
     def row(t, g):
         s = steps[t]
         hit = bool(goal_reached(achieved[t], g))
-        action = s["subgoal"] if s["reached_subgoal"] else subgoal_of(s["next_obs"])
+        action = s["subgoal"] if s["reached_subgoal"] else subgoal_of(s["next_obs"], len(s["subgoal"]))
         return {"obs": s["obs"], "goal": g, "action": action, "reward": 0.0 if hit else -1.0,
                 "next_obs": s["next_obs"], "done": float(hit)}
 
@@ -255,12 +262,13 @@ class HACAgent:
         goal_dim = obs_space["desired_goal"].shape[0]
         act = env.action_space
         self.sub_low, self.sub_high = subgoal_bounds(env)
+        self.sub_dim = subgoal_dim(env)
         torch.manual_seed(seed)
-        self.low = Level(self.obs_dim, SUBGOAL_DIM, act.low.astype(np.float32), act.high.astype(np.float32),
+        self.low = Level(self.obs_dim, self.sub_dim, act.low.astype(np.float32), act.high.astype(np.float32),
                          self.H, config)
         self.high = Level(self.obs_dim, goal_dim, self.sub_low, self.sub_high, self.H, config)
-        self.buffers = [ReplayBuffer(config.buffer_size, self.obs_dim, SUBGOAL_DIM, act.shape[0]),
-                        ReplayBuffer(config.buffer_size, self.obs_dim, goal_dim, SUBGOAL_DIM)]
+        self.buffers = [ReplayBuffer(config.buffer_size, self.obs_dim, self.sub_dim, act.shape[0]),
+                        ReplayBuffer(config.buffer_size, self.obs_dim, goal_dim, self.sub_dim)]
         self.rng = np.random.default_rng(seed)
         self.env_steps, self.episodes, self.updates = 0, 0, 0
         self._rollout: Generator[None, None, None] | None = None
@@ -281,7 +289,7 @@ class HACAgent:
         return np.clip(a, low, high).astype(np.float32)
 
     def reached(self, observation: np.ndarray, subgoal: np.ndarray) -> bool:
-        return bool(np.all(np.abs(subgoal_of(observation) - subgoal) < self.config.subgoal_threshold))
+        return bool(np.all(np.abs(subgoal_of(observation, self.sub_dim) - subgoal) < self.config.subgoal_threshold))
 
     def reset_episode(self) -> None:
         self._eval = {"subgoal": None, "t": 0}

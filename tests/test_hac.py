@@ -187,3 +187,17 @@ def test_bad_settings_are_user_errors():
     for bad in ({"H": 1}, {"subgoal_test_prob": 1.5}, {"n_hindsight_goals": 0}):
         with pytest.raises(UserError, match="method hac"):
             get_method("hac").make_config(bad)
+
+
+def test_reach_task_has_a_gripper_only_subgoal_space_and_the_goal_test():
+    task, method = get_task("fetch-reach-stock"), get_method("hac")
+    agent = method.build_agent(task, method.make_config(FAST), 0, {}, task.make)
+    assert agent.sub_dim == 3 and agent.sub_low.shape == agent.sub_high.shape == (3,)
+    env = agent.env.unwrapped
+    g = np.array([1.3, 0.7, 0.5])
+    assert env.goal_reached(g, g + 0.049 / np.sqrt(3)) and not env.goal_reached(g, g + [0.06, 0, 0])
+    agent.learn(120)  # two episodes: subgoals, hindsight rows and updates all in 3-d
+    assert agent.env_steps == 120 and agent.buffers[0].data["goal"].shape[1] == 3
+    obs, _ = agent.env.reset(seed=1)
+    agent.reset_episode()
+    assert agent.act(obs).shape == (4,)

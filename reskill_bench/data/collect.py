@@ -540,7 +540,8 @@ def stored_dataset_file(store: ArtifactStore, params: dict[str, Any]) -> Path | 
 
 
 def demonstration_dataset(task, settings, *, purpose: str = "learn skills from"):
-    """The :class:`~reskill_bench.methods.ArtifactSpec` of the demonstrations of ``task.skills_from``.
+    """The :class:`~reskill_bench.methods.ArtifactSpec` of the demonstrations of ``task.skills_from`` (of the
+    task itself when it is a demonstration task: BC evaluated where it was cloned).
 
     Every method that learns from demonstrations (ReSkill, SPiRL, PARROT, BC) asks for this one spec, so
     one dataset per (demonstration task, size, seed) serves them all, and ``reskill-bench collect`` with the
@@ -548,9 +549,9 @@ def demonstration_dataset(task, settings, *, purpose: str = "learn skills from")
     """
     from reskill_bench.methods import ArtifactSpec
 
-    if task.skills_from is None:
+    source = task.name if task.role == "demonstration" else task.skills_from
+    if source is None:
         raise UserError(f"task {task.name} names no demonstration task to {purpose}")
-    source = task.skills_from
     params = dataset_params(source, settings.dataset_episodes, settings.seed, episode_end=settings.episode_end,
                             noise_period=settings.noise_period)
     return ArtifactSpec(

@@ -67,6 +67,15 @@ FETCH_TASKS = (
         horizon=50, obs_dim=25, action_dim=4, skill_state_dim=28, skill_state_velocity_dims=_VEL,
         description="stock FetchPush-v4 scene through the harness's fast state reads (bench env, tests)",
     ),
+    # Gymnasium-Robotics' FetchReach-v4, unchanged (rewards -1/0 as there) but for a goal test: the flat
+    # baselines' sanity rung, where published results say PPO, HER and HAC reach ~100 % quickly.
+    TaskSpec(
+        name="fetch-reach-stock", suite="fetch", role="reference",
+        gym_id="reskill_bench/FetchReachStock-v0",
+        entry_point="reskill_bench.tasks.fetch.reach:FetchReachStockEnv", kwargs={"reward_type": "sparse"},
+        horizon=50, obs_dim=10, action_dim=4, skill_state_dim=13, max_step_reward=0.0,
+        description="stock FetchReach-v4 (Gymnasium-Robotics' class and rewards): move the gripper to a goal",
+    ),
 )
 
 
