@@ -14,6 +14,7 @@ import torch
 from skill_doubles import TinySkillModel
 
 from reskill_bench.agents.base import Agent
+from reskill_bench.agents.ppo import PPOConfig
 from reskill_bench.agents.reskill import (
     METHOD_OVERRIDES, PAPER, RELEASED, ReSkillConfig, gate_weight, get_reskill_config, make_reskill_agent,
 )
@@ -100,11 +101,16 @@ def test_configs_and_overrides():
     assert (RELEASED.hl.hidden_sizes, RELEASED.hl.activation, RELEASED.hl.clip_ratio) == ((64, 64), "tanh", 0.3)
     assert (RELEASED.hl.gae_lambda, RELEASED.hl.pi_lr, RELEASED.hl.vf_lr) == (0.97, 1e-4, 1e-3)
     assert np.exp(RELEASED.hl.log_std_bounds).tolist() == pytest.approx([0.2, 1.0])
-    cfg = get_reskill_config("paper", overrides={"residual": "false", "hl.clip_ratio": "0.3", "prior": "none",
+    cfg = get_reskill_config("paper", overrides={"hl.clip_ratio": "0.3", "prior": "none",
                                                  "res.target_kl": "none", "res.hidden_sizes": "64,64"})
     assert (cfg.residual, cfg.hl.clip_ratio, cfg.prior, cfg.res.target_kl, cfg.res.hidden_sizes) == \
-        (False, 0.3, "none", None, (64, 64))
+        (True, 0.3, "none", None, (64, 64))
     assert ReSkillConfig.from_dict(cfg.to_dict()) == cfg
+    # Without a residual its settings are fixed, so they cannot change the ablation's config (or trial hash).
+    plain = get_reskill_config("paper", overrides={"residual": "false"})
+    tuned = get_reskill_config("paper", overrides={"residual": "false", "res.hidden_sizes": "64,64",
+                                                   "res.log_std_init": "-1", "res_time_limit": "bootstrap"})
+    assert plain == tuned and plain.res == PPOConfig() and plain.hl == PAPER.hl
     assert get_reskill_config(overrides=METHOD_OVERRIDES["reskill-no-residual"]).residual is False
     assert get_reskill_config(overrides=METHOD_OVERRIDES["reskill-no-prior"]).prior == "none"
     with pytest.raises(UserError, match="hl.clip_ratio"):

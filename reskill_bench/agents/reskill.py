@@ -216,12 +216,16 @@ def _parse_value(key: str, text: str, tp: Any) -> Any:
 #: The paper's values: PPO clip 0.2, gamma 0.99, lr 3e-4, minibatch 64, 2 x 256 ReLU nets; warm-up 20,000
 #: env steps, gate C = 10,000, k = 3e-4. Values the paper does not give are this harness's choices:
 #: GAE lambda 0.95, 10 epochs, grad-norm 0.5, target KL 0.015, rollouts of 4,000 env steps, a high-level
-#: std of 1 at the start (so its first draws g are the flow's base N(0, I)) and a residual std of 0.6.
+#: std of 1 at the start (so its first draws g are the flow's base N(0, I)) and a residual std of 0.1.
 #: Both levels optimise the finite-horizon return (the paper's objective over K = T/H skills).
+#: The residual's std was 0.6 (the released code's exp(-0.5)) until the ladder's rung 3 measured what it
+#: does once the gate opens: noise of 0.6 on every action (actions are in [-1, 1]) breaks the skills'
+#: execution, and Slippery Push's success fell from the no-residual 0.5-0.8 to 0.2-0.35 within 150k steps
+#: (seed 0); at 0.1 it stayed with the no-residual curve (0.6, 0.6, 0.8 at 50k, 100k, 150k).
 PAPER = ReSkillConfig(
     name="paper",
     hl=PPOConfig(log_std_init=0.0),
-    res=PPOConfig(log_std_init=-0.5),
+    res=PPOConfig(log_std_init=math.log(0.1)),
 )
 
 # The released code (Spinning Up PPO, 15 MPI workers): 64 x 64 tanh, clip 0.3, lambda 0.97, pi lr 1e-4,
@@ -267,7 +271,13 @@ def get_reskill_config(name: str = "paper", task: str | None = None,
     if name == "released" and task in RELEASED_TASK_GATES:
         c, k = RELEASED_TASK_GATES[task]
         cfg = dataclasses.replace(cfg, gate_C=c, gate_k=k)
-    return cfg.with_overrides(overrides)
+    cfg = cfg.with_overrides(overrides)
+    if not cfg.residual:
+        # Without a residual its settings change nothing; fixed values keep the ablation's config (and so its
+        # trial hash) independent of them, so tuning the residual never invalidates no-residual results.
+        cfg = dataclasses.replace(cfg, res=PPOConfig(), res_time_limit="finite",
+                                  residual_z_clip=ReSkillConfig.residual_z_clip)
+    return cfg
 
 
 def gate_weight(env_steps: int, config: ReSkillConfig) -> float:
