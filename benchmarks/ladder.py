@@ -13,7 +13,24 @@ measured. The rungs:
    isotropic (``reskill-no-prior``), for the paper and the released skill configs
    (``sweeps/ladder-meaningful.yaml``); the paper reports > 45 % against < 1 %.
 
+Then one rung per baseline, on a task where the method is known to work, so a row that loses in a table
+says something about the method and not about a broken implementation:
+
+5. ``sac-her`` on ``fetch-push-stock``: >= 80 % final success within 1M env steps (``sweeps/ladder-sac.yaml``);
+6. ``ppo`` on ``fetch-reach-stock`` (FetchReach-v4): >= 90 % within 200k (``sweeps/ladder-reach.yaml``);
+7. ``hac`` on ``fetch-reach-stock``: >= 90 % within 100k, and its figure on ``fetch-push-control``
+   (``sweeps/ladder-hac.yaml``);
+8. ``spirl`` and 9. ``parrot`` on ``fetch-push-control``: >= 50 % within 300k, from rung 2's demonstrations
+   and artifact profile (``sweeps/ladder-baselines.yaml``);
+10. the BC policy alone (``bc-finetune`` at step 0) on ``fetch-place-multigoal``: >= 80 % of the
+    demonstrators' success there (``sweeps/ladder-bc.yaml``; the demonstrators' figure from rung 1's file);
+11. ``bc-finetune`` at step 0 on ``fetch-slippery-push``: >= 20 % and >= twice scratch SAC's step-0 figure;
+12. ``scripted`` on every task with a demonstrator (``sweeps/ladder-scripted.yaml``): >= 90 % on the
+    demonstration and control tasks, where the controllers were written to work; the downstream tasks'
+    figures show what each shift does to them.
+
     python benchmarks/ladder.py --run 2,4      # run (or resume) those rungs' sweeps, then write the file
+    python benchmarks/ladder.py --run 8        # rungs sharing a sweep (8, 9) run it once
     python benchmarks/ladder.py                # only read what is in results/ladder/ and write the file
 
 Sweeps resume: complete trials are skipped, so a rung can be run in pieces across sessions.
@@ -32,7 +49,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 LADDER = ROOT / "results" / "ladder"
-SWEEPS = {2: "ladder-control", 3: "ladder-slippery", 4: "ladder-meaningful"}
+SWEEPS = {2: "ladder-control", 3: "ladder-slippery", 4: "ladder-meaningful", 5: "ladder-sac", 6: "ladder-reach",
+          7: "ladder-hac", 8: "ladder-baselines", 9: "ladder-baselines", 10: "ladder-bc", 11: "ladder-bc",
+          12: "ladder-scripted"}
 FIDELITY_TARGET = 0.85
 
 
@@ -135,6 +154,122 @@ def rung_meaningful() -> dict[str, Any]:
             "paper_contrast_appears": contrast, "passed": bool(any(contrast.values()))}
 
 
+def _success_at(runs, label: str, task: str, step: int) -> np.ndarray:
+    """Per complete run: the success rate of the last evaluation at or before ``step``."""
+    out = []
+    for r in runs:
+        if r.label == label and r.task == task and r.status == "complete" and np.any(r.steps <= step):
+            out.append(float(r.success[r.steps <= step][-1]))
+    return np.array(out)
+
+
+def _budget(info, default: int) -> int:
+    return int(info.env_steps) if info else default
+
+
+def rung_final(k: int, method: str, task: str, target: float, steps: int, why: str) -> dict[str, Any]:
+    """A baseline's rung: final-success IQM over seeds (evaluation at ``steps``) against ``target``."""
+    info, runs = _runs(SWEEPS[k])
+    vals = _success_at(runs, method, task, steps)
+    m, ci = _iqm_ci(vals)
+    seeds = len(info.seeds) if info else None
+    rung = {"rung": k, "name": f"{method} on {task}: final success within {steps:,} env steps",
+            "method": method, "task": task, "target": target, "measured": m, "ci": ci, "seeds": int(len(vals)),
+            "env_steps": steps, "statistic": "IQM over seeds of the success rate evaluated at env_steps",
+            "per_seed": vals.tolist(), "why_this_task": why, "sweep": f"sweeps/{SWEEPS[k]}.yaml",
+            "passed": bool(len(vals) >= 2 and m >= target)}
+    if not len(vals):
+        rung["note"] = f"not measured: run python benchmarks/ladder.py --run {k}"
+    elif seeds and len(vals) < seeds:
+        rung["note"] = f"{len(vals)} of the sweep's seeds complete"
+    return rung
+
+
+def rung_hac() -> dict[str, Any]:
+    rung = rung_final(7, "hac", "fetch-reach-stock", 0.9, 100_000,
+                      "FetchReach is HAC's easiest Fetch task: subgoals are gripper positions")
+    _, runs = _runs(SWEEPS[7])
+    vals = _success_at(runs, "hac", "fetch-push-control", 100_000)
+    m, ci = _iqm_ci(vals)
+    rung["control_task"] = {"task": "fetch-push-control", "measured": m, "ci": ci, "per_seed": vals.tolist(),
+                            "env_steps": 100_000, "target": None}
+    return rung
+
+
+def _step0(runs, label: str, task: str) -> np.ndarray:
+    return _success_at(runs, label, task, 0)
+
+
+def rung_bc_alone() -> dict[str, Any]:
+    _, runs = _runs(SWEEPS[10])
+    vals = _step0(runs, "bc-finetune", "fetch-place-multigoal")
+    m, ci = _iqm_ci(vals)
+    fid = LADDER / "fidelity.json"
+    demo = json.loads(fid.read_text())["tasks"]["fetch-place-multigoal"]["demonstrator_success"] if fid.exists() \
+        else float("nan")
+    ratio = m / demo if demo else float("nan")
+    return {"rung": 10, "name": "the BC policy alone (bc-finetune at step 0) on its demonstration task",
+            "method": "bc-finetune (step 0)", "task": "fetch-place-multigoal", "target": 0.8,
+            "measured": ratio, "ci": [c / demo for c in ci] if demo else None, "seeds": int(len(vals)),
+            "env_steps": 0, "statistic": "step-0 success IQM over seeds / the demonstrators' success",
+            "bc_success": m, "bc_success_ci": ci, "per_seed": vals.tolist(), "demonstrator_success": demo,
+            "demonstrator_source": "results/ladder/fidelity.json", "sweep": f"sweeps/{SWEEPS[10]}.yaml",
+            "passed": bool(len(vals) >= 2 and ratio >= 0.8)}
+
+
+def rung_bc_slippery() -> dict[str, Any]:
+    _, runs = _runs(SWEEPS[11])
+    vals = _step0(runs, "bc-finetune", "fetch-slippery-push")
+    scratch = _step0(runs, "sac-her", "fetch-slippery-push")
+    m, ci = _iqm_ci(vals)
+    s0, _ = _iqm_ci(scratch)
+    return {"rung": 11, "name": "bc-finetune at step 0 on the shifted task, against scratch SAC at step 0",
+            "method": "bc-finetune (step 0)", "task": "fetch-slippery-push",
+            "target": ">= 0.2 and >= 2 x scratch SAC's step-0 success", "measured": m, "ci": ci,
+            "seeds": int(len(vals)), "env_steps": 0, "statistic": "step-0 success IQM over seeds",
+            "per_seed": vals.tolist(), "scratch_sac_her": {"measured": s0, "per_seed": scratch.tolist()},
+            "sweep": f"sweeps/{SWEEPS[11]}.yaml",
+            "passed": bool(len(vals) >= 2 and len(scratch) and m >= 0.2 and m >= 2 * s0)}
+
+
+def rung_scripted() -> dict[str, Any]:
+    from reskill_bench.tasks import get_task
+
+    info, runs = _runs(SWEEPS[12])
+    per_task: dict[str, Any] = {}
+    for task in sorted({r.task for r in runs}):
+        vals = _step0(runs, "scripted", task)
+        m, ci = _iqm_ci(vals)
+        per_task[task] = {"role": get_task(task).role, "measured": m, "ci": ci, "per_seed": vals.tolist()}
+    where_it_must = {t: v for t, v in per_task.items() if v["role"] in ("demonstration", "control")}
+    ok = bool(where_it_must) and all(len(v["per_seed"]) >= 2 and v["measured"] >= 0.9
+                                     for v in where_it_must.values())
+    return {"rung": 12, "name": "scripted demonstrators (noise-free) on every task that has one",
+            "method": "scripted", "task": "every Fetch task with a demonstrator",
+            "target": ">= 0.9 on the demonstration and control tasks",
+            "measured": {t: v["measured"] for t, v in per_task.items()}, "ci": None,
+            "seeds": min((len(v["per_seed"]) for v in per_task.values()), default=0), "env_steps": 0,
+            "eval_episodes": int(info.eval_episodes) if info else None,
+            "statistic": "success over the evaluation episodes, IQM over seeds", "per_task": per_task,
+            "sweep": f"sweeps/{SWEEPS[12]}.yaml", "passed": ok}
+
+
+def baseline_rungs() -> list[dict[str, Any]]:
+    return [
+        rung_final(5, "sac-her", "fetch-push-stock", 0.8, 1_000_000,
+                   "published SB3 + HER results solve FetchPush in about 1M env steps"),
+        rung_final(6, "ppo", "fetch-reach-stock", 0.9, 200_000, "FetchReach is solved by flat PPO in published runs"),
+        rung_hac(),
+        rung_final(8, "spirl", "fetch-push-control", 0.5, 300_000,
+                   "no shift from the demonstrations: skills alone can solve it (rung 2)"),
+        rung_final(9, "parrot", "fetch-push-control", 0.5, 300_000,
+                   "no shift from the demonstrations: the behavioural prior alone can solve it"),
+        rung_bc_alone(),
+        rung_bc_slippery(),
+        rung_scripted(),
+    ]
+
+
 def _json_safe(x):
     """NaN (nothing measured) as null, so the file is strict JSON."""
     if isinstance(x, float) and np.isnan(x):
@@ -147,8 +282,7 @@ def _json_safe(x):
 
 
 def run_sweeps(rungs: list[int]) -> None:
-    for k in rungs:
-        name = SWEEPS[k]
+    for name in dict.fromkeys(SWEEPS[k] for k in rungs):  # each sweep once, in rung order
         cmd = [sys.executable, "-m", "reskill_bench.cli", "sweep", str(ROOT / "sweeps" / f"{name}.yaml"),
                "--out", str(LADDER / name)]
         print("+", " ".join(cmd), flush=True)
@@ -157,7 +291,7 @@ def run_sweeps(rungs: list[int]) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--run", default="", help="comma-separated rungs (2, 3, 4) whose sweeps to run or resume first")
+    p.add_argument("--run", default="", help="comma-separated rungs (2-12) whose sweeps to run or resume first")
     p.add_argument("--out", default=str(LADDER / "ladder.json"))
     args = p.parse_args(argv)
     try:
@@ -171,11 +305,9 @@ def main(argv: list[str] | None = None) -> int:
     run_sweeps(rungs)
     from reskill_bench.io import atomic_write_json
 
-    ladder = [rung_fidelity(), rung_control(), rung_slippery(), rung_meaningful()]
+    ladder = [rung_fidelity(), rung_control(), rung_slippery(), rung_meaningful(), *baseline_rungs()]
     out = Path(args.out)
-    existing = json.loads(out.read_text()) if out.exists() else {}
-    extra = [r for r in existing.get("rungs", []) if r.get("rung") not in {1, 2, 3, 4}]  # other methods' rungs
-    atomic_write_json(out, _json_safe({"command": "python benchmarks/ladder.py", "rungs": ladder + extra}))
+    atomic_write_json(out, _json_safe({"command": "python benchmarks/ladder.py", "rungs": ladder}))
     for r in ladder:
         measured = r["measured"]
         text = json.dumps(measured) if isinstance(measured, dict) else (
