@@ -49,6 +49,27 @@ def test_steps_to_threshold_and_censoring():
     assert math.isnan(stats.safe_ratio(INF, INF))
 
 
+def test_aggregate_median_follows_rliable_over_tasks():
+    """rliable's aggregate median is the median over tasks of a per-task summary (each task weighs the same),
+    not the median of all runs pooled; with censored steps the per-task summary is the censored median."""
+    # per-task medians 200 and 1000 -> 600; pooling the four runs would give 250
+    assert stats.aggregate_median([np.array([100.0, 200, 300]), np.array([1000.0])]) == 600
+    assert stats.censored_median(np.array([100.0, 200, 300, 1000])) == 250
+    assert stats.aggregate_median([np.array([100.0, INF, INF]), np.array([200.0]), np.array([300.0])]) == 300
+    assert stats.aggregate_median([np.array([INF]), np.array([100.0])]) == INF  # half the tasks censored
+    assert stats.aggregate_median([np.zeros(0), np.array([100.0, 300])]) == 200  # a task without runs: left out
+    assert math.isnan(stats.aggregate_median([np.zeros(0)]))
+    np.testing.assert_array_equal(  # replicate rows, as the bootstrap passes them
+        stats.aggregate_median([np.array([[1.0, 3], [5, 5]]), np.array([[10.0], [20]])]), [6.0, 12.5])
+    # one task: exactly the median over its runs, interval included (the per-task rows did not change)
+    one = [np.array([100.0, 200, 300, INF, 250])]
+    assert stats.steps_summary_ci(one, reps=300) == stats.bootstrap_ci(one, stats.censored_median, reps=300)
+    two = stats.steps_summary_ci([np.array([100.0, 200, 300]), np.array([1000.0])], reps=300)
+    assert two.value == 600 and two.lo <= 600 <= two.hi
+    assert stats.median_steps_ratio([np.array([100.0, 200, 300]), np.array([1000.0])],
+                                    [np.array([600.0]), np.array([600.0, 600])]) == 1.0
+
+
 def test_auc_known_curves():
     x = np.array([0.0, 250, 500, 750, 1000])
     assert stats.auc(x, x / 1000) == pytest.approx(0.5)  # linear ramp 0 -> 1

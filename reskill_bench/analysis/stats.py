@@ -3,8 +3,13 @@
 The conventions follow rliable (Agarwal et al., NeurIPS 2021), written out here from the definitions:
 
 * Scores of one method come as a list with one 1-D array per task (the seeds of that task; tasks may have
-  different numbers of seeds when runs failed or are missing). The aggregate statistic is taken over all runs
-  of all tasks pooled, i.e. over the (seeds x tasks) matrix.
+  different numbers of seeds when runs failed or are missing). The IQM is taken over all runs of all tasks
+  pooled, i.e. over the (seeds x tasks) matrix, as rliable's ``aggregate_iqm`` does.
+* The median over tasks follows rliable's ``aggregate_median`` (the median over tasks of each task's summary
+  over its runs, so every task weighs the same however many runs it has), with one change forced by
+  censoring: rliable summarises a task by the mean of its runs, which is ``+inf`` as soon as one run never
+  reaches the level, so a task is summarised by the censored median of its runs instead
+  (:func:`aggregate_median`). For a single task it is the plain median over its runs.
 * Confidence intervals are percentile intervals of a *stratified* bootstrap: each replicate resamples the seeds
   of every task with replacement, within that task, so every task keeps its weight. The resampling uses a
   ``numpy.random.Generator`` seeded with a fixed integer: the same inputs give the same interval, byte for byte.
@@ -75,6 +80,24 @@ def censored_median(values: np.ndarray):
     if x.shape[1] == 0:
         return _out(np.full(x.shape[0], np.nan), single)
     return _out(np.median(x, axis=1), single)
+
+
+def aggregate_median(per_task: PerTask):
+    """Median over tasks of each task's censored median over its runs (rliable's aggregate median with the
+    per-task mean replaced by the censored median; see the module docstring). Tasks without runs are left
+    out; no runs at all gives NaN.
+
+    Each task's entry may be 1-D (its runs: the result is a float) or 2-D (bootstrap replicates x runs: one
+    value per replicate). ``+inf`` marks a censored run; the result is ``+inf`` once half or more of the
+    tasks have a censored median.
+    """
+    rows = [_rows(a) for a in per_task]
+    single = rows[0][1] if rows else True
+    n_rep = rows[0][0].shape[0] if rows else 1
+    medians = [np.median(r, axis=1) for r, _ in rows if r.shape[1]]
+    if not medians:
+        return _out(np.full(n_rep, np.nan), single)
+    return _out(np.median(np.stack(medians, axis=1), axis=1), single)
 
 
 def reached(values: np.ndarray) -> tuple[int, int]:
@@ -205,6 +228,20 @@ def bootstrap_ci(per_task: PerTask, statistic: Callable = iqm, *, reps: int = DE
     return Estimate(float(statistic(pooled)), lo, hi)
 
 
+def bootstrap_tasks_ci(per_task: PerTask, statistic: Callable, *, reps: int = DEFAULT_REPS,
+                       alpha: float = 0.05, seed: int = DEFAULT_SEED) -> Estimate:
+    """Like :func:`bootstrap_ci` for a statistic of the per-task arrays themselves (not of the pooled runs),
+    e.g. :func:`aggregate_median`: ``statistic`` gets the list of 1-D arrays for the point estimate and the
+    list of (reps, n_t) replicate arrays for the interval. The replicates are the same draws
+    :func:`bootstrap_ci` makes."""
+    per_task = _clean(per_task)
+    if _pooled(per_task).size == 0:
+        return Estimate(float("nan"), float("nan"), float("nan"))
+    rng = np.random.default_rng(seed)
+    lo, hi = percentile_interval(statistic(stratified_resample(per_task, rng, reps)), alpha)
+    return Estimate(float(statistic(per_task)), lo, hi)
+
+
 def bootstrap_pair_ci(x: PerTask, y: PerTask, statistic: Callable, *, reps: int = DEFAULT_REPS,
                       alpha: float = 0.05, seed: int = DEFAULT_SEED) -> Estimate:
     """A statistic of two methods' runs (a ratio, or P(X > Y)), with a stratified-bootstrap CI.
@@ -224,9 +261,9 @@ def bootstrap_pair_ci(x: PerTask, y: PerTask, statistic: Callable, *, reps: int 
 
 
 def median_steps_ratio(x: PerTask, ref: PerTask):
-    """Censored median steps-to-threshold of ``x`` (all tasks pooled) over that of ``ref``: below 1 the
-    method reaches the level in fewer env steps than the reference."""
-    return safe_ratio(censored_median(_pooled(x)), censored_median(_pooled(ref)))
+    """Aggregate median steps-to-threshold of ``x`` (:func:`aggregate_median`) over that of ``ref``: below 1
+    the method reaches the level in fewer env steps than the reference."""
+    return safe_ratio(aggregate_median(x), aggregate_median(ref))
 
 
 def iqm_ci(per_task: PerTask, **kw) -> Estimate:
@@ -235,8 +272,9 @@ def iqm_ci(per_task: PerTask, **kw) -> Estimate:
 
 
 def steps_summary_ci(per_task: PerTask, **kw) -> Estimate:
-    """Censored median of steps-to-threshold with its stratified-bootstrap CI (``inf``: not reached)."""
-    return bootstrap_ci(per_task, censored_median, **kw)
+    """Aggregate median of steps-to-threshold (the median over tasks of the per-task censored medians;
+    one task: its median over runs) with its stratified-bootstrap CI (``inf``: not reached)."""
+    return bootstrap_tasks_ci(per_task, aggregate_median, **kw)
 
 
 def steps_ratio_ci(x: PerTask, ref: PerTask, **kw) -> Estimate:
@@ -250,7 +288,8 @@ def probability_of_improvement_ci(x: PerTask, y: PerTask, **kw) -> Estimate:
 
 
 __all__ = [
-    "DEFAULT_REPS", "DEFAULT_SEED", "Estimate", "auc", "bootstrap_ci", "bootstrap_pair_ci", "censored_median",
+    "DEFAULT_REPS", "DEFAULT_SEED", "Estimate", "aggregate_median", "auc", "bootstrap_ci", "bootstrap_pair_ci",
+    "bootstrap_tasks_ci", "censored_median",
     "iqm", "iqm_ci", "median_steps_ratio", "percentile_interval", "probability_of_improvement",
     "probability_of_improvement_ci", "reached", "safe_ratio", "steps_ratio_ci", "steps_summary_ci",
     "steps_to_threshold", "stratified_resample",
