@@ -148,7 +148,8 @@ FLAT = ([0, 300, 600, 900, 1200], [0.0] * 5)  # seed 3 of no-residual: never 50 
 def _write_run(root: Path, task: str, label: str, seed: int, curve, meaningful=None, status="complete"):
     d = root / "runs" / task / label / f"seed-{seed}"
     d.mkdir(parents=True)
-    (d / "config.json").write_text(json.dumps({"hash": f"h{seed}", "method": label, "task": task, "seed": seed}))
+    (d / "config.json").write_text(json.dumps({"hash": f"h{seed}", "method": label, "task": task, "seed": seed,
+                                               "env_steps": 1000, "eval_every": 250, "eval_episodes": 4}))
     if status == "failed":
         (d / "summary.json").write_text(json.dumps({"status": "failed", "error": "RuntimeError: boom\ntrace"}))
         return d
@@ -159,7 +160,7 @@ def _write_run(root: Path, task: str, label: str, seed: int, curve, meaningful=N
         extra = f",0.5,{'nan' if i == 0 else meaningful}" if meaningful is not None else ""
         lines.append(f"{s},{i * 1.5},{v},{v * 10},50.0,4,{'' if i == 0 else 100.0}{extra}")
     (d / "metrics.csv").write_text("\n".join(lines) + "\n")
-    summary = {"status": "complete", "final_success_rate": sr[-1], "env_steps": steps[-1]}
+    summary = {"status": "complete", "final_success_rate": sr[-1], "env_steps": steps[-1], "evaluations": len(steps)}
     (d / "summary.json").write_text(json.dumps(summary))
     return d
 
@@ -256,13 +257,13 @@ def test_report_gives_the_known_table(reported):
 
 def test_failed_and_missing_runs_are_listed(reported, sweep, capsys):
     runs_md = (reported[0] / "tables" / "runs.md").read_text()
-    assert "24 trials in the spec: 22 complete (used), 1 failed, 1 missing" in runs_md
+    assert "24 trials in the spec: 22 complete (used), 1 failed, 0 damaged, 1 missing" in runs_md
     assert f"`runs/{TASKS[1]}/spirl/seed-3`: RuntimeError: boom" in runs_md
     assert f"`runs/{TASKS[1]}/reskill/seed-2`: no run directory" in runs_md
     assert main(["report", str(sweep), "--out", str(reported[0].parent / "tables-only"), "--no-plots",
                  "--reps", "50"]) == 0
     out = capsys.readouterr().out
-    assert "22 complete, 1 failed, 1 missing" in out
+    assert "22 complete, 1 failed, 0 damaged, 1 missing" in out
     assert f"failed: runs/{TASKS[1]}/spirl/seed-3: RuntimeError: boom" in out
     assert f"missing: runs/{TASKS[1]}/reskill/seed-2" in out
 
@@ -288,21 +289,29 @@ def test_reference_flag_and_bad_reference(sweep, tmp_path, capsys):
     assert "'spirl'" in capsys.readouterr().err  # did you mean
 
 
-def test_malformed_metrics_is_a_clear_error_naming_the_file(tmp_path, capsys):
+def test_malformed_metrics_makes_a_damaged_run_naming_the_file(tmp_path, capsys):
+    """A complete run with an unusable metrics.csv is listed as damaged (file and problem), left out of the
+    numbers, and counted on stderr; --strict makes it one error line with nothing written."""
     root = make_sweep(tmp_path / "bad")
-    bad = root / "runs" / TASKS[0] / "spirl" / "seed-1" / "metrics.csv"
-    bad.write_text("env_steps,wall_s,success_rate\n0,0.0,0.0\n250,1.0,abc\n")
-    assert main(["report", str(root), "--no-plots"]) == 2
-    err = capsys.readouterr().err
-    assert str(bad) in err and "malformed metrics file" in err and "Traceback" not in err
-    assert len(err.strip().splitlines()) == 1
-    bad.write_text("env_steps,wall_s\n0,0.0\n")  # no success_rate column
-    assert main(["report", str(root), "--no-plots"]) == 2
-    assert str(bad) in capsys.readouterr().err
-    bad.write_bytes(b'env_steps,success_rate\n0,"0.0\n')  # torn quote
-    assert main(["report", str(root), "--no-plots"]) == 2
-    assert str(bad) in capsys.readouterr().err
-    assert not (root / "tables").exists()  # nothing written from a broken run
+    rel = f"runs/{TASKS[0]}/spirl/seed-1"
+    bad = root / rel / "metrics.csv"
+    for content, problem in ((b"env_steps,wall_s,success_rate\n0,0.0,0.0\n250,1.0,abc\n", "non-numeric"),
+                             (b"env_steps,wall_s\n0,0.0\n", "missing column(s) success_rate"),
+                             (b'env_steps,success_rate\n0,"0.0\n', "malformed metrics file")):
+        bad.write_bytes(content)
+        out = tmp_path / f"out-{len(problem)}"
+        assert main(["report", str(root), "--out", str(out), "--no-plots", "--reps", "20"]) == 0
+        cap = capsys.readouterr()
+        assert f"damaged: {rel}: metrics.csv: " in cap.out and problem in cap.out
+        assert cap.err.strip() == ("reskill-bench report: warning: 1 of 24 runs damaged (listed above and in "
+                                   "tables/runs.md; left out of the statistics)")
+        assert _table(out)[(TASKS[0], "spirl")]["runs"] == "3"
+        assert f"- `{rel}`: metrics.csv: " in (out / "tables" / "runs.md").read_text()
+        assert main(["report", str(root), "--no-plots", "--strict"]) == 2
+        err = capsys.readouterr().err
+        assert str(root / rel) in err and problem in err and "Traceback" not in err
+        assert len(err.strip().splitlines()) == 1
+    assert not (root / "tables").exists()  # nothing written by the refused (--strict) reports
 
 
 def test_not_a_results_directory(tmp_path, capsys):

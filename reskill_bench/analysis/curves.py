@@ -2,9 +2,12 @@
 
 A results directory is what ``reskill-bench sweep`` writes: ``sweep.yaml`` (the resolved spec) and
 ``runs/<task>/<label>/seed-<k>/`` holding ``config.json``, ``metrics.csv`` and ``summary.json``. Every trial the
-spec names is accounted for as *complete* (summary status ``complete``; its curve is used), *failed*
-(status ``failed``, or a run whose files cannot be used; listed with the reason) or *missing* (no run
-directory). Nothing is dropped silently. The files are only read, never written.
+spec names is accounted for as *complete* (summary status ``complete``, files consistent; its curve is
+used), *failed* (status ``failed``; listed with the recorded error), *damaged* (files that contradict each
+other or cannot be read: a garbage ``summary.json`` or ``config.json``, a ``metrics.csv`` cut short of what
+``summary.json`` says, a config of another spec; listed with the file and what is wrong) or *missing* (no
+run directory, or no ``summary.json`` yet). Nothing is dropped silently. The files are only read, never
+written.
 
 Alignment rule (:func:`align`): runs evaluate at their own env steps (agents that train in whole rollouts
 overshoot ``eval_every`` a little, and runs of different sweeps may use different grids). Curves are put on
@@ -56,13 +59,18 @@ class Run:
     task: str
     label: str
     seed: int
-    path: Path
-    status: str  # complete | failed | missing
-    reason: str = ""  # why failed/missing (the recorded error, or what is wrong with the files)
+    path: Path  # relative to its results directory
+    status: str  # complete | failed | damaged | missing
+    reason: str = ""  # why failed/damaged/missing (the recorded error, or which file is wrong and how)
     steps: np.ndarray = field(default_factory=lambda: np.zeros(0))
     success: np.ndarray = field(default_factory=lambda: np.zeros(0))
     meaningful: float = float("nan")  # last logged meaningful-skill ratio; NaN if the method logs none
     final_success: float = float("nan")
+    #: what defines how the run was measured (budget and evaluation from config.json, simulator and
+    #: harness versions from provenance.json): compared across directories by a merged report
+    protocol: dict[str, Any] = field(default_factory=dict)
+    source: str = ""  # the results directory it was read from, as given (shown when several are merged)
+    commit: str = ""  # the harness's git commit the run was made at (provenance.json), shown when merged
 
 
 def evaluation_grid(env_steps: int, eval_every: int) -> np.ndarray:
@@ -108,39 +116,77 @@ def align(steps: np.ndarray, values: np.ndarray, grid: np.ndarray, how: str = "l
 # -------------------------------------------------------------------------------------------------
 # Loading
 # -------------------------------------------------------------------------------------------------
+#: bounds on what a spec may ask the report for (beyond them a hostile spec would exhaust memory)
+MAX_SEEDS = 100_000
+MAX_GRID_POINTS = 100_000
+
+
+def _safe_name(kind: str, name: Any) -> str:
+    """A task or row label, which names a directory under runs/: a non-empty string with no path syntax."""
+    if not isinstance(name, str) or not name or name in (".", "..") or "/" in name or "\\" in name \
+            or "\0" in name:
+        raise ValueError(f"{kind}: {name!r} is not a usable directory name")
+    return name
+
+
+def _int(key: str, v: Any, lo: int = 1, hi: int | None = None) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or v < lo or (hi is not None and v > hi):
+        rng = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
+        raise ValueError(f"{key}: must be an integer {rng}, got {v!r}")
+    return v
+
+
+def _seeds(raw: Any) -> list[int]:
+    if isinstance(raw, list):
+        seeds = [_int("seeds", s, 0, 2**32 - 1) for s in raw]
+        if not seeds or len(set(seeds)) != len(seeds):
+            raise ValueError("seeds: a non-empty list of distinct seeds")
+        return seeds
+    return list(range(_int("seeds", raw, 1, MAX_SEEDS)))
+
+
 def load_sweep_info(results_dir: Path) -> SweepInfo:
     """Read ``results_dir/sweep.yaml`` (safely); a missing or malformed file is a :class:`UserError`."""
     path = Path(results_dir) / "sweep.yaml"
     if not Path(results_dir).is_dir():
-        raise UserError(f"{results_dir}: no such results directory")
+        what = "not a directory" if Path(results_dir).exists() else "no such results directory"
+        raise UserError(f"{results_dir}: {what}")
     if not path.is_file():
         raise UserError(f"{path}: not found (a sweep's results directory holds sweep.yaml and runs/)")
     try:
-        raw = yaml.safe_load(path.read_text())
+        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
     except yaml.YAMLError as exc:
         raise UserError(f"{path}: not valid YAML: {getattr(exc, 'problem', exc)}") from None
+    except UnicodeDecodeError:
+        raise UserError(f"{path}: not a UTF-8 text file") from None
+    except OSError as exc:
+        raise UserError(f"{path}: cannot be read ({exc.strerror or exc})") from None
     if not isinstance(raw, dict):
         raise UserError(f"{path}: a sweep spec is a mapping (name, tasks, methods, seeds, budget)")
     try:
         tasks = raw["tasks"]
         methods_raw = raw["methods"]
         budget = raw["budget"]
-        if not (isinstance(tasks, list) and tasks and all(isinstance(t, str) for t in tasks)):
+        if not (isinstance(tasks, list) and tasks):
             raise ValueError("tasks: a non-empty list of task names")
+        tasks = [_safe_name("tasks", t) for t in tasks]
+        if len(set(tasks)) != len(tasks):
+            raise ValueError("tasks: a task is named twice")
         if not (isinstance(methods_raw, dict) and methods_raw):
             raise ValueError("methods: a non-empty mapping of row labels")
         methods = {}
         for label, entry in methods_raw.items():
             base = (entry or {}).get("method") if isinstance(entry, dict) or entry is None else None
-            methods[str(label)] = str(base or label)
-        seeds = raw.get("seeds", 1)
-        seeds = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
-        env_steps, eval_every = int(budget["env_steps"]), int(budget["eval_every"])
-        if env_steps <= 0 or eval_every <= 0:
-            raise ValueError("budget.env_steps and budget.eval_every must be > 0")
-        info = SweepInfo(name=str(raw.get("name", Path(results_dir).name)), tasks=[str(t) for t in tasks],
-                         methods=methods, seeds=seeds, env_steps=env_steps, eval_every=eval_every,
-                         eval_episodes=int(budget.get("eval_episodes", 0)))
+            methods[_safe_name("methods", label)] = str(base or label)
+        if not isinstance(budget, dict):
+            raise ValueError("budget: a mapping (env_steps, eval_every, eval_episodes)")
+        env_steps = _int("budget.env_steps", budget["env_steps"])
+        eval_every = _int("budget.eval_every", budget["eval_every"])
+        if env_steps // eval_every > MAX_GRID_POINTS:
+            raise ValueError(f"budget: env_steps / eval_every above {MAX_GRID_POINTS} evaluations")
+        info = SweepInfo(name=str(raw.get("name", Path(results_dir).name)), tasks=tasks, methods=methods,
+                         seeds=_seeds(raw.get("seeds", 1)), env_steps=env_steps, eval_every=eval_every,
+                         eval_episodes=_int("budget.eval_episodes", budget.get("eval_episodes", 0), 0))
     except KeyError as exc:
         raise UserError(f"{path}: missing key {exc.args[0]!r}") from None
     except (TypeError, ValueError) as exc:
@@ -182,19 +228,81 @@ def read_metrics(path: Path):
     return df.sort_values("env_steps", kind="stable").reset_index(drop=True)
 
 
-def _read_json(path: Path) -> dict[str, Any] | None:
+def _read_json(path: Path) -> tuple[dict[str, Any] | None, str]:
+    """``(object, problem)``: the parsed JSON object and ``""``, or ``None`` and ``"missing"`` when the file
+    is absent, or ``None`` and what is wrong with it."""
     try:
-        obj = json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
-    return obj if isinstance(obj, dict) else None
+        text = path.read_bytes()
+    except FileNotFoundError:
+        return None, "missing"
+    except OSError as exc:
+        return None, f"unreadable ({exc.strerror or exc})"
+    try:
+        obj = json.loads(text)
+    except (ValueError, UnicodeDecodeError) as exc:
+        return None, f"not valid JSON ({str(exc).splitlines()[0][:80]})"
+    if not isinstance(obj, dict):
+        return None, f"not a JSON object (a {type(obj).__name__})"
+    return obj, ""
 
 
-def load_run(results_dir: Path, task: str, label: str, seed: int) -> Run:
-    """What is on disk for one trial of the spec (see the module docstring for the three statuses).
+#: config.json fields that define how a run was measured, and provenance.json versions that define the
+#: simulator and the harness (its evaluation rule); a merged report refuses runs that differ in any of them
+PROTOCOL_CONFIG_KEYS = ("env_steps", "eval_every", "eval_episodes", "task_version", "task_spec_hash")
+PROTOCOL_VERSIONS = ("reskill-bench", "mujoco", "gymnasium-robotics")
 
-    A complete run whose ``metrics.csv`` is malformed raises :class:`UserError` naming the file: a report
-    built on it would be wrong, and a complete run should never have one.
+
+def _protocol(config: dict[str, Any], provenance: dict[str, Any]) -> dict[str, Any]:
+    proto = {k: config[k] for k in PROTOCOL_CONFIG_KEYS if k in config}
+    versions = provenance.get("versions")
+    if isinstance(versions, dict):
+        proto.update({f"{k} version": versions[k] for k in PROTOCOL_VERSIONS if k in versions})
+    return proto
+
+
+#: config.json fields every run records (the runner writes them before training starts)
+IDENTITY_KEYS = ("task", "method", "seed")
+
+
+def _config_mismatch(config: dict[str, Any], expect: dict[str, Any]) -> str:
+    """The first field where a run's config.json contradicts the spec ("" if none): a run of another spec.
+    The identity fields must be there; a budget field is compared where the config records it."""
+    for key, want in expect.items():
+        if key not in config:
+            if key in IDENTITY_KEYS:
+                return f"no {key!r} field"
+            continue
+        if config[key] != want or isinstance(config[key], bool) != isinstance(want, bool):
+            return f"{key} {config[key]!r}, the spec says {want!r} (a run of another spec)"
+    return ""
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _summary_mismatch(df, summary: dict[str, Any]) -> str:
+    """Where metrics.csv disagrees with what summary.json says of the finished run ("" if nowhere)."""
+    n = summary.get("evaluations")
+    if _number(n) and len(df) != n:
+        return f"{len(df)} evaluation rows, summary.json says {n:g} (cut short or overwritten)"
+    steps = summary.get("env_steps")
+    if _number(steps) and float(df["env_steps"].iloc[-1]) != float(steps):
+        return f"last evaluation at {df['env_steps'].iloc[-1]:g} env steps, summary.json says {steps:g}"
+    final = summary.get("final_success_rate")
+    last = df["success_rate"].dropna()
+    if _number(final) and len(last) and abs(float(last.iloc[-1]) - float(final)) > 1e-9:
+        return f"last success rate {last.iloc[-1]:g}, summary.json says {final:g}"
+    return ""
+
+
+def load_run(results_dir: Path, task: str, label: str, seed: int,
+             expect: dict[str, Any] | None = None) -> Run:
+    """What is on disk for one trial of the spec (see the module docstring for the four statuses).
+
+    ``expect`` holds config.json fields the spec fixes (task, seed, base method, budget); a run whose config
+    says otherwise is damaged. Nothing here raises for a run's own files: every problem is the run's
+    ``reason``, naming the file.
     """
     rel = Path("runs") / task / label / f"seed-{seed}"
     path = Path(results_dir) / rel
@@ -202,11 +310,28 @@ def load_run(results_dir: Path, task: str, label: str, seed: int) -> Run:
     if not path.is_dir():
         run.reason = "no run directory"
         return run
-    summary = _read_json(path / "summary.json")
-    if summary is None:
-        run.status = "missing"
-        run.reason = "no readable summary.json (not finished, or still running)"
+
+    def damaged(reason: str) -> Run:
+        run.status, run.reason = "damaged", reason
         return run
+
+    config, config_problem = _read_json(path / "config.json")
+    summary, summary_problem = _read_json(path / "summary.json")
+    if summary_problem == "missing":
+        if config_problem not in ("", "missing"):
+            return damaged(f"config.json: {config_problem}")
+        run.reason = "no summary.json (not finished, or still running)"
+        return run
+    if summary_problem:
+        return damaged(f"summary.json: {summary_problem}")
+    if config_problem:
+        return damaged(f"config.json: {config_problem}")
+    mismatch = _config_mismatch(config, expect or {})
+    if mismatch:
+        return damaged(f"config.json: {mismatch}")
+    provenance = _read_json(path / "provenance.json")[0] or {}
+    run.protocol = _protocol(config, provenance)
+    run.commit = str(provenance.get("git_commit") or "")[:12]
     status = summary.get("status")
     if status != "complete":
         run.status = "failed"
@@ -215,30 +340,45 @@ def load_run(results_dir: Path, task: str, label: str, seed: int) -> Run:
         return run
     metrics = path / "metrics.csv"
     if not metrics.is_file():
-        raise UserError(f"{metrics}: metrics file missing for a run marked complete")
-    df = read_metrics(metrics)
+        return damaged("metrics.csv: missing for a run marked complete")
+    try:
+        df = read_metrics(metrics)
+    except UserError as exc:
+        return damaged(f"metrics.csv: {str(exc).removeprefix(f'{metrics}: ')}")
+    last = df["success_rate"].dropna()
+    if not len(last):
+        return damaged("metrics.csv: malformed metrics file: no success_rate value")
+    mismatch = _summary_mismatch(df, summary)
+    if mismatch:
+        return damaged(f"metrics.csv: {mismatch}")
     run.status = "complete"
     run.steps = df["env_steps"].to_numpy(dtype=float)
     run.success = df["success_rate"].to_numpy(dtype=float)
-    last = df["success_rate"].dropna()
-    run.final_success = float(last.iloc[-1]) if len(last) else float("nan")
+    run.final_success = float(last.iloc[-1])
     if MEANINGFUL_COLUMN in df.columns:
         # The agent counts skills begun in its first `meaningful_steps` env steps, so the last logged value is
         # the ratio over that early window (it stops changing afterwards).
         m = df[MEANINGFUL_COLUMN].dropna()
         run.meaningful = float(m.iloc[-1]) if len(m) else float("nan")
-    elif isinstance(summary.get(MEANINGFUL_COLUMN), (int, float)):
+    elif _number(summary.get(MEANINGFUL_COLUMN)):
         run.meaningful = float(summary[MEANINGFUL_COLUMN])
-    if math.isnan(run.final_success):
-        raise UserError(f"{metrics}: malformed metrics file: no success_rate value")
     return run
+
+
+def spec_fields(info: SweepInfo, task: str, label: str, seed: int) -> dict[str, Any]:
+    """The config.json fields a trial of the spec must have (the budget only where the spec states it)."""
+    expect = {"task": task, "seed": seed, "method": info.methods[label], "env_steps": info.env_steps,
+              "eval_every": info.eval_every}
+    if info.eval_episodes:
+        expect["eval_episodes"] = info.eval_episodes
+    return expect
 
 
 def load_runs(results_dir: Path, info: SweepInfo | None = None) -> tuple[SweepInfo, list[Run]]:
     """Every trial of the spec in spec order (task, then method row, then seed), each with its status."""
     results_dir = Path(results_dir)
     info = info or load_sweep_info(results_dir)
-    runs = [load_run(results_dir, task, label, seed)
+    runs = [load_run(results_dir, task, label, seed, spec_fields(info, task, label, seed))
             for task in info.tasks for label in info.methods for seed in info.seeds]
     return info, runs
 
@@ -256,5 +396,6 @@ def extra_run_dirs(results_dir: Path, info: SweepInfo) -> list[str]:
     return found
 
 
-__all__ = ["MEANINGFUL_COLUMN", "Run", "SweepInfo", "align", "evaluation_grid", "extra_run_dirs",
-           "load_run", "load_runs", "load_sweep_info", "read_metrics"]
+__all__ = ["MEANINGFUL_COLUMN", "PROTOCOL_CONFIG_KEYS", "PROTOCOL_VERSIONS", "Run", "SweepInfo", "align",
+           "evaluation_grid", "extra_run_dirs", "load_run", "load_runs", "load_sweep_info", "read_metrics",
+           "spec_fields"]

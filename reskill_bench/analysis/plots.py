@@ -16,7 +16,6 @@ import numpy as np
 from reskill_bench.analysis import stats
 from reskill_bench.analysis.curves import align
 from reskill_bench.analysis.report import ALL, LEVELS, Report, is_reskill
-from reskill_bench.io import atomic_write_bytes
 
 STYLE = {
     "font.family": "DejaVu Sans",  # ships with matplotlib: the same glyphs on every machine
@@ -38,15 +37,13 @@ COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e3
           "#17becf"]
 
 
-def _save(fig, base: Path) -> list[Path]:
-    """``base.png`` and ``base.pdf``, atomically, with no timestamp in either."""
-    out = []
+def _render(fig, name: str) -> dict[str, bytes]:
+    """``plots/<name>.png`` and ``.pdf`` as bytes, with no timestamp or software version in either."""
+    out = {}
     for ext, meta in (("png", {"Software": None}), ("pdf", {"CreationDate": None, "Producer": None})):
         buf = io.BytesIO()
         fig.savefig(buf, format=ext, metadata=meta, bbox_inches="tight", pad_inches=0.05)
-        path = base.with_suffix(f".{ext}")
-        atomic_write_bytes(path, buf.getvalue())
-        out.append(path)
+        out[f"plots/{name}.{ext}"] = buf.getvalue()
     return out
 
 
@@ -123,7 +120,7 @@ def sample_efficiency(rep: Report, plt):
             ax.text(pos[i], 0, f"{kk}/{nn}", ha="center", va="bottom", fontsize=6)
     ax.set_xticks(x)
     ax.set_xticklabels(labels, rotation=20, ha="right")
-    ax.set_ylabel("env steps to success level\n(median over runs, 95 % CI)")
+    ax.set_ylabel("env steps to success level\n(median over tasks of per-task medians, 95 % CI)")
     ax.set_ylim(0, budget * 1.35)
     ax.set_title(f"Sample efficiency, all tasks (hatched: not reached in {budget:.0f} steps)")
     from matplotlib.patches import Patch
@@ -193,16 +190,15 @@ def improvement(rep: Report, plt, reps: int, seed: int):
     return fig
 
 
-def write_plots(rep: Report, out: Path, *, reps: int = stats.DEFAULT_REPS,
-                seed: int = stats.DEFAULT_SEED) -> list[Path]:
-    """Every plot under ``out/plots`` as PNG and PDF; a plot with nothing to show is not written."""
+def plot_files(rep: Report, *, reps: int = stats.DEFAULT_REPS, seed: int = stats.DEFAULT_SEED) -> dict[str, bytes]:
+    """Every plot as PNG and PDF bytes by path (``plots/<name>.<ext>``); a plot with nothing to show is left
+    out. Each figure is closed as soon as it is rendered, so only one is in memory at a time."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
 
-    pdir = Path(out) / "plots"
-    written: list[Path] = []
+    files: dict[str, bytes] = {}
     base = {k: v for k, v in matplotlib.rcParamsDefault.items() if k != "backend"}
     with matplotlib.rc_context(rc={**base, **STYLE}):
         for name, make in (("success_curves", lambda: success_curves(rep, plt, reps, seed)),
@@ -213,10 +209,18 @@ def write_plots(rep: Report, out: Path, *, reps: int = stats.DEFAULT_REPS,
             if fig is None:
                 continue
             try:
-                written += _save(fig, pdir / name)
+                files.update(_render(fig, name))
             finally:
                 plt.close(fig)
-    return written
+    return files
 
 
-__all__ = ["STYLE", "write_plots"]
+def write_plots(rep: Report, out: Path, *, reps: int = stats.DEFAULT_REPS,
+                seed: int = stats.DEFAULT_SEED) -> list[Path]:
+    """Every plot under ``out/plots`` as PNG and PDF, all or none (:func:`plot_files`, then written)."""
+    from reskill_bench.analysis.outputs import write_outputs
+
+    return write_outputs(Path(out), plot_files(rep, reps=reps, seed=seed))
+
+
+__all__ = ["STYLE", "plot_files", "write_plots"]

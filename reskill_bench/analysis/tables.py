@@ -1,0 +1,263 @@
+"""The report's tables as text: Markdown, CSV and LaTeX, rendered in memory (:func:`table_files`).
+
+With several results directories (a merged report) every row says which directory it came from (a
+``source`` column after ``method``) and ``runs.md`` lists runs by their directory; a single directory's
+tables have no such column.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+
+from reskill_bench.analysis import stats
+from reskill_bench.analysis.report import ABLATION_NAMES, ALL, LEVELS, Cell, Report, is_reskill, status_counts
+
+
+def fmt_num(v: float, digits: int = 2) -> str:
+    if v is None or math.isnan(v):
+        return "n/a"
+    if math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    return f"{v:.{digits}f}"
+
+
+def fmt_steps(v: float) -> str:
+    """Env steps compactly: 1500 -> '1500', 120000 -> '120k', 1.5e6 -> '1.50M'; inf -> 'not reached'."""
+    if math.isnan(v):
+        return "n/a"
+    if math.isinf(v):
+        return "not reached"
+    if v >= 1e6:
+        return f"{v / 1e6:.2f}M"
+    if v >= 1e4:
+        return f"{v / 1e3:.0f}k"
+    return f"{v:.0f}"
+
+
+def _ci(e: stats.Estimate, f=fmt_num) -> str:
+    if math.isnan(e.value):
+        return "n/a"
+    if math.isinf(e.value) and math.isinf(e.lo):
+        return f(e.value)  # every replicate censored: no interval to show
+    bound = (lambda v: "inf" if math.isinf(v) else f(v)) if f is fmt_steps else f
+    return f"{f(e.value)} [{bound(e.lo)}, {bound(e.hi)}]"
+
+
+def _pct(level: float) -> str:
+    return f"{level * 100:.0f} %"
+
+
+def _steps_cell(c: Cell, lv: float) -> str:
+    k, n = c.reached[lv]
+    return f"{_ci(c.steps[lv], fmt_steps)} ({k}/{n})" if n else "n/a"
+
+
+def _ratio_cell(c: Cell, lv: float) -> str:
+    r = c.ratio[lv]
+    return "reference" if r is None else _ci(r)
+
+
+def _source(rep: Report, label: str) -> list[str]:
+    """The source cell of a row: the directory it came from (nothing for a single directory)."""
+    return [rep.row_source[label]] if rep.merged else []
+
+
+def main_rows(rep: Report) -> tuple[list[str], list[list[str]]]:
+    """The main table as text cells: header and one row per (task, method), aggregated rows last."""
+    header = ["task", "method", *(["source"] if rep.merged else []), "runs", "final success IQM [95% CI]"]
+    for lv in LEVELS:
+        header += [f"steps to {_pct(lv)} median [CI] (reached)", f"ratio to {rep.reference} [CI]"]
+    header += ["AUC IQM [CI]", "meaningful-skill ratio IQM [CI]"]
+    rows = []
+    for c in rep.cells:
+        row = [c.task, c.label, *_source(rep, c.label), str(c.n), _ci(c.final) if c.n else "n/a"]
+        for lv in LEVELS:
+            row += [_steps_cell(c, lv), _ratio_cell(c, lv)]
+        row += [_ci(c.auc), "-" if c.meaningful is None else _ci(c.meaningful)]
+        rows.append(row)
+    return header, rows
+
+
+def ablation_rows(rep: Report) -> tuple[list[str], list[list[str]]]:
+    """The paper's ablation table, aggregated over tasks, for the ReSkill rows of the sweep."""
+    header = ["configuration", *(["source"] if rep.merged else []),
+              "sample efficiency: AUC IQM [CI]; steps to 50 % (reached)",
+              "asymptotic performance: final success IQM [CI]", "meaningful skills: ratio IQM [CI]"]
+    rows = []
+    for label, base in rep.info.methods.items():
+        if not is_reskill(label, base):
+            continue
+        c = rep.cell(ALL, label)
+        name = ABLATION_NAMES.get(label, label)
+        if label in ABLATION_NAMES and label != "reskill":
+            name = f"{name} (`{label}`)"
+        eff = f"{_ci(c.auc)}; {_steps_cell(c, 0.5)}"
+        rows.append([name, *_source(rep, label), eff, _ci(c.final) if c.n else "n/a",
+                     "-" if c.meaningful is None else _ci(c.meaningful)])
+    return header, rows
+
+
+def markdown(header: list[str], rows: list[list[str]]) -> str:
+    esc = lambda s: s.replace("|", "\\|")  # noqa: E731
+    lines = ["| " + " | ".join(map(esc, header)) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
+    lines += ["| " + " | ".join(map(esc, r)) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+_TEX = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_", "{": r"\{",
+        "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}", "`": ""}
+
+
+def latex(header: list[str], rows: list[list[str]], caption: str) -> str:
+    """A booktabs ``tabular`` (needs ``\\usepackage{booktabs}``), every cell escaped."""
+    esc = lambda s: "".join(_TEX.get(ch, ch) for ch in s)  # noqa: E731
+    out = [r"\begin{table}[t]", r"\centering", r"\small", f"\\caption{{{esc(caption)}}}",
+           r"\begin{tabular}{" + "l" * len(header) + "}", r"\toprule",
+           " & ".join(esc(h) for h in header) + r" \\", r"\midrule"]
+    out += [" & ".join(esc(c) for c in r) + r" \\" for r in rows]
+    out += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
+    return "\n".join(out) + "\n"
+
+
+def _num(v: float | None) -> str:
+    """A number for CSV: 6 significant digits, 'inf' for censored, empty for undefined."""
+    if v is None or math.isnan(v):
+        return ""
+    return "inf" if math.isinf(v) else f"{v:.6g}"
+
+
+def main_csv(rep: Report) -> str:
+    """The main table with every number in its own column (machine-readable)."""
+    cols = ["task", "method", *(["source"] if rep.merged else []), "runs", "final_iqm", "final_lo", "final_hi"]
+    for lv in LEVELS:
+        p = f"{lv * 100:.0f}"
+        cols += [f"steps{p}_median", f"steps{p}_lo", f"steps{p}_hi", f"reached{p}", f"runs{p}",
+                 f"ratio{p}", f"ratio{p}_lo", f"ratio{p}_hi"]
+    cols += ["auc_iqm", "auc_lo", "auc_hi", "auc_runs", "meaningful_iqm", "meaningful_lo", "meaningful_hi"]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols + ["reference"])
+    for c in rep.cells:
+        row = [c.task, c.label, *_source(rep, c.label), c.n, _num(c.final.value), _num(c.final.lo),
+               _num(c.final.hi)]
+        for lv in LEVELS:
+            s, r = c.steps[lv], c.ratio[lv]
+            row += [_num(s.value), _num(s.lo), _num(s.hi), *c.reached[lv]]
+            row += ["", "", ""] if r is None else [_num(r.value), _num(r.lo), _num(r.hi)]
+        row += [_num(c.auc.value), _num(c.auc.lo), _num(c.auc.hi), c.n_auc]
+        m = c.meaningful
+        row += ["", "", ""] if m is None else [_num(m.value), _num(m.lo), _num(m.hi)]
+        w.writerow(row + [rep.reference])
+    return buf.getvalue()
+
+
+def _where(rep: Report, r) -> str:
+    """A run's directory relative to its results directory, prefixed by that directory when merged."""
+    return f"{r.source}/{r.path.as_posix()}" if rep.merged else r.path.as_posix()
+
+
+def runs_rows(rep: Report) -> tuple[list[str], list[list[str]]]:
+    header = ["task", "method", *(["source"] if rep.merged else []), "seed", "status", "final success",
+              "evaluations", "last env steps", "note"]
+    rows = []
+    for r in rep.runs:
+        note = r.reason
+        if r.status == "complete" and r.steps.size and r.steps[-1] < rep.grid[-1]:
+            note = f"curve ends at {r.steps[-1]:.0f} < {rep.grid[-1]:.0f} env steps: no AUC (never extrapolated)"
+        done = r.status == "complete"
+        rows.append([r.task, r.label, *([r.source] if rep.merged else []), str(r.seed), r.status,
+                     fmt_num(r.final_success) if done else "", str(r.steps.size) if done else "",
+                     f"{r.steps[-1]:.0f}" if done else "", note])
+    return header, rows
+
+
+def runs_markdown(rep: Report) -> str:
+    counts = status_counts(rep)
+    text = [f"# Runs of sweep `{rep.info.name}`", "",
+            f"{len(rep.runs)} trials in the spec: {counts['complete']} complete (used), {counts['failed']} failed, "
+            f"{counts['damaged']} damaged, {counts['missing']} missing (failed, damaged and missing runs are not "
+            f"in the statistics).", ""]
+    for status, what in (("failed", "Failed"), ("damaged", "Damaged (the file, and what is wrong with it)"),
+                         ("missing", "Missing")):
+        bad = [r for r in rep.runs if r.status == status]
+        if bad:
+            text.append(f"{what}:")
+            text += [f"- `{_where(rep, r)}`: {r.reason}" for r in bad]
+            text.append("")
+    if rep.extra:
+        text.append("On disk but not in the spec (not used):")
+        text += [f"- `{p}`" for p in rep.extra]
+        text.append("")
+    text += ["## Every trial", "", markdown(*runs_rows(rep))]
+    return "\n".join(text)
+
+
+def _sources_text(rep: Report) -> str:
+    """For a merged report: which directories, under which protocol (empty for one directory)."""
+    if not rep.merged:
+        return ""
+    lines = []
+    for s in rep.sources:
+        rows = ", ".join(f"`{lab}`" for lab, src in rep.row_source.items() if src == str(s.path))
+        commits = sorted({r.commit for r in rep.runs if r.source == str(s.path) and r.commit})
+        lines.append(f"- `{s.path}`: sweep `{s.info.name}`, {len(s.info.tasks)} task(s), {len(s.info.seeds)} "
+                     f"seed(s), rows {rows}; runs made at commit(s) {', '.join(commits) or 'not recorded'}")
+    return ("Merged from these results directories (checked to share the budget, the evaluation protocol and, "
+            "on shared tasks, what the runs recorded about the task definition, simulator and harness; a row "
+            "label two directories use is suffixed `@<sweep>`):\n\n" + "\n".join(lines) + "\n\n")
+
+
+def _csv(rows: list[list[str]]) -> str:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerows(rows)
+    return buf.getvalue()
+
+
+def table_files(rep: Report) -> dict[str, bytes]:
+    """``tables/{main,ablation}.{md,csv,tex}``, ``tables/summary.{md,tex}`` (the rows over all tasks) and
+    ``tables/runs.{md,csv}``, by path relative to the report's output directory."""
+    files: dict[str, bytes] = {}
+
+    def put(name: str, text: str) -> None:
+        files[f"tables/{name}"] = text.encode()
+
+    info = rep.info
+    kind = "Sweeps" if rep.merged else "Sweep"
+    note = (f"{kind} `{info.name}`: {len(info.tasks)} task(s), {len(info.seeds)} seed(s), {info.env_steps} env "
+            f"steps, evaluation every {info.eval_every} steps over {info.eval_episodes} episodes. IQM with "
+            f"stratified-bootstrap 95 % CIs over seeds; steps to a success level are censored medians "
+            f"(`not reached`: half or more of the runs never got there; reached k/n counts them); ratios are "
+            f"the method's median steps over those of `{rep.reference}` (below 1: faster; n/a when neither "
+            f"reaches the level). Task `all`: the IQMs are over every run of every task pooled; the steps "
+            f"medians are the median over tasks of each task's median (rliable's aggregate median, with the "
+            f"per-task mean replaced by the censored median).")
+    sources = _sources_text(rep)
+    header, rows = main_rows(rep)
+    put("main.md", f"# Results of {kind.lower()} `{info.name}`\n\n{sources}{note}\n\n" + markdown(header, rows))
+    put("main.csv", main_csv(rep))
+    put("main.tex", latex(header, rows, f"Results of {kind.lower()} {info.name}. {note}"))
+    # the aggregate rows alone: the headline table (for a README)
+    agg = [r[1:] for r in rows if r[0] == ALL]
+    put("summary.md", f"# {kind} `{info.name}`, all tasks\n\n{sources}{note}\n\n" + markdown(header[1:], agg))
+    put("summary.tex", latex(header[1:], agg, f"{kind} {info.name}, all tasks. {note}"))
+    header, rows = ablation_rows(rep)
+    if rows:
+        abl_note = ("Aggregated over all tasks. Sample efficiency: normalised area under the success curve "
+                    "(higher learns faster) and the median steps to 50 % success (over tasks, of the per-task "
+                    "censored medians); asymptotic performance: success rate at the last evaluation; "
+                    "meaningful skills: fraction of skills begun early in training that move the object more "
+                    "than the threshold.")
+        put("ablation.md", f"# Ablations of ReSkill, {kind.lower()} `{info.name}`\n\n{abl_note}\n\n"
+            + markdown(header, rows))
+        put("ablation.csv", _csv([header, *rows]))
+        put("ablation.tex", latex(header, rows, f"Ablations of ReSkill, {kind.lower()} {info.name}. {abl_note}"))
+    put("runs.md", runs_markdown(rep))
+    header, rows = runs_rows(rep)
+    put("runs.csv", _csv([header, *rows]))
+    return files
+
+
+__all__ = ["fmt_num", "fmt_steps", "latex", "main_csv", "main_rows", "markdown", "runs_markdown", "runs_rows",
+           "table_files"]
