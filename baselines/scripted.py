@@ -54,6 +54,7 @@ class ScriptedAgent:
 
 class Scripted(Method):
     name = "scripted"
+    exact_resume = True  # nothing learns; the noise RNG is the whole state
     description = "the demonstration controllers unchanged on the task (evaluation only)"
     config_class = ScriptedConfig
     evaluation_only = True

@@ -622,6 +622,7 @@ class SpirlAgent:
 
 class Spirl(Method):
     name = "spirl"
+    exact_resume = True  # the open skill, the replay buffer and every RNG are in the checkpoint
     description = ("SPiRL (closed loop): skill VAE + Gaussian state-conditioned prior; SAC in z space "
                    "regularised by KL to the prior, alpha tuned towards a target divergence")
     config_class = SpirlConfig

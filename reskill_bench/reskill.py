@@ -34,6 +34,7 @@ class ReSkillTrialConfig:
 
 class ReSkill(Method):
     name = "reskill"
+    exact_resume = True  # the open skill, both rollout buffers and every RNG are in the checkpoint
     description = "ReSkill: high-level PPO through a state-conditioned flow prior over skills + residual PPO"
     requires = ("dataset", "skill-model")
     presets = {"paper": {}, "released": {}}

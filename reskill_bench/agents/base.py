@@ -17,6 +17,9 @@ import numpy as np
 class Agent(Protocol):
     """What the trial runner needs from a method's agent."""
 
+    #: env steps of training taken so far (the runner's step counter, checkpoints and curves use it)
+    env_steps: int
+
     def learn(self, env_steps: int, callback: Callable[[int], bool] | None = None) -> None:
         """Advance training by ``env_steps`` env steps on the agent's own training env.
 
