@@ -1,4 +1,4 @@
-"""The demonstration dataset format: one HDF5 file in Minari's per-episode layout, plus its loader.
+"""The demonstration dataset format: one HDF5 file with Minari-style episode groups, plus its loader.
 
 Layout (``h5py``; every array is one episode's, T = its number of steps)::
 
@@ -17,9 +17,11 @@ Layout (``h5py``; every array is one episode's, T = its number of steps)::
 
 The episode groups, their ``observations`` sub-group for a dict observation space and the
 ``actions/rewards/terminations/truncations/infos`` names are those of Minari's HDF5 storage
-(``main_data.hdf5``), so Minari-aware and plain-h5py tools read the episodes directly. The file is
-self-contained: the dataset metadata lives in the root's ``metadata`` attribute (JSON) rather than in a
-separate ``metadata.json`` with serialised spaces, which is all a full Minari dataset directory adds.
+(``main_data.hdf5``), so plain-h5py tools read the episodes directly. The file is self-contained: the
+dataset metadata lives in the root's ``metadata`` attribute (JSON). Minari itself cannot open it:
+``minari.load_dataset`` needs a dataset directory with a ``metadata.json`` (id, format, Minari version,
+serialised spaces) beside ``main_data.hdf5``, which :mod:`reskill_bench.data.minari_export` writes
+(``reskill-bench export-minari``). ``infos`` hold T rows, not Minari's T+1 (the reset's info is not recorded).
 
 ``metadata`` holds: task, gym_id, horizon, demonstrators (the controller mix and its probabilities),
 noise, seed, episodes_requested, episodes (kept), episodes_dropped (11 steps or fewer), attempts,
