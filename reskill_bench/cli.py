@@ -16,7 +16,7 @@ from reskill_bench import __version__
 from reskill_bench.errors import UserError
 
 # Order here is the order `--help` lists the verbs in.
-COMMANDS = ["tasks", "methods", "collect", "export_minari", "train_skills", "skills_eval", "run", "sweep", "report", "bench"]
+COMMANDS = ["tasks", "methods", "collect", "export_minari", "train_skills", "skills_eval", "run", "sweep", "report", "render", "bench"]
 
 
 def build_parser() -> argparse.ArgumentParser:

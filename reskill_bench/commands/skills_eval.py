@@ -56,6 +56,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--dataset", help="dataset for the held-out reconstruction MSE (default: the model's own)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--out", help="also write the JSON result to this file")
+    p.add_argument("--filmstrip", metavar="FILE", help="also draw the end-effector and object paths of prior and "
+                   "N(0, I) skills from 3 start states, top-down (.png/.svg/.pdf; reskill_bench.skills.filmstrip)")
+    p.add_argument("--filmstrip-video", metavar="FILE", help="with --filmstrip: the first start state's skills "
+                   "rendered side by side (.gif/.mp4; needs a GL backend, see `reskill-bench render --help`)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -171,15 +175,22 @@ def run(args: argparse.Namespace) -> int:
     import torch  # here, not at the top: building the CLI's parser must not pay torch's ~500 MB
 
     torch.set_num_threads(1)  # one env, batch-1 decoding: more threads only cost
+    from reskill_bench.skills import filmstrip
+
+    filmstrip.check_paths(args.filmstrip, args.filmstrip_video)
     result = evaluate_skills(args.model, args.task, samples=args.samples,
                              skills_per_episode=args.skills_per_episode, threshold=args.threshold,
                              seed=args.seed, object_name=args.object, dataset=args.dataset,
                              progress=not args.no_progress and not args.json and sys.stderr.isatty(),
                              fidelity_episodes=args.fidelity_episodes)
+    if args.filmstrip:
+        result["filmstrip"] = filmstrip.for_skills_eval(args)
     if args.out:
         atomic_write_json(args.out, result)
     if args.json:
         print(json.dumps(result, indent=2, default=lambda x: float(x) if isinstance(x, np.floating) else str(x)))
     else:
         _print_human(result)
+        if args.filmstrip:
+            print(filmstrip.summary_line(result["filmstrip"]))
     return 0
