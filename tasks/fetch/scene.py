@@ -2,11 +2,13 @@
 
 Every Fetch scene starts from one of the installed stock models (``push.xml`` or ``pick_and_place.xml``,
 which include the installed ``robot.xml``/``shared.xml`` and meshes) and is edited in memory: the assets are
-referenced where pip put them, never copied into this repository.
+referenced where pip put them, never copied into this repository. Scenes that change every episode
+(Complex Hook) are written into an already compiled model instead (the runtime edits at the end).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from collections.abc import Sequence
@@ -183,3 +185,162 @@ def add_bumps(spec: mujoco.MjSpec, centres: np.ndarray, half_sizes: np.ndarray) 
 def _pad3(size: Sequence[float]) -> list[float]:
     size = list(size)
     return size + [0.0] * (3 - len(size))
+
+
+# -------------------------------------------------------------------------------------------------
+# Runtime edits of a compiled model
+# -------------------------------------------------------------------------------------------------
+# Changing a geom's size, mass or position in a compiled model is only half the job: the compiler derived
+# more arrays from them (bounding sphere and box, body inertia, the body's bounding-volume hierarchy used
+# by the collision midphase, and the constants mj_setConst computes). The functions below write a value
+# together with everything the compiler derives from it, with the compiler's own arithmetic (MuJoCo 3.3,
+# src/user/user_objects.cc), so the edited model equals a fresh compile array for array; then call
+# ``mujoco.mj_setConst``. tests/test_hook_scene.py checks the equality against fresh compiles.
+_MJ_EPS = 1e-14  # the compiler's mjEPS
+_MJ_MAXVAL = 1e10  # mjMAXVAL, where the compiler starts a node's bounds
+
+
+def primitive_bounds(geom_type: int, size: Sequence[float]) -> tuple[float, list[float]]:
+    """(rbound, aabb as centre and half-size) of a box, sphere or cylinder, as the compiler computes them."""
+    s0, s1, s2 = (float(s) for s in size)
+    if geom_type == SPHERE:
+        rbound, top = s0, (s0, s0, s0)
+    elif geom_type == CYLINDER:
+        rbound, top = math.sqrt(s0 * s0 + s1 * s1), (s0, s0, s1)
+    elif geom_type == BOX:
+        rbound, top = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2), (s0, s1, s2)
+    else:
+        raise ValueError(f"runtime edits support box, sphere and cylinder geoms, not type {geom_type}")
+    low = [-t for t in top]
+    return rbound, [(t + lo) / 2 for t, lo in zip(top, low)] + [(t - lo) / 2 for t, lo in zip(top, low)]
+
+
+def primitive_inertia(geom_type: int, size: Sequence[float], mass: float) -> list[float]:
+    """Principal moments of a solid box, sphere or cylinder of ``mass``, as the compiler computes them."""
+    s0, s1, s2 = (float(s) for s in size)
+    if geom_type == SPHERE:
+        return [2 * mass * s0 * s0 / 5] * 3
+    if geom_type == CYLINDER:
+        height = 2 * s1
+        side = mass * (3 * s0 * s0 + height * height) / 12
+        return [side, side, mass * s0 * s0 / 2]
+    if geom_type == BOX:
+        s00, s11, s22 = s0 * s0, s1 * s1, s2 * s2
+        return [mass * (s11 + s22) / 3, mass * (s00 + s22) / 3, mass * (s00 + s11) / 3]
+    raise ValueError(f"runtime edits support box, sphere and cylinder geoms, not type {geom_type}")
+
+
+def set_geom_size(model: mujoco.MjModel, geom: int, size: Sequence[float]) -> None:
+    """Resize a primitive geom, with its bounding sphere and box (call :func:`rebuild_body_bvh` after)."""
+    size = _pad3(size)
+    model.geom_size[geom] = size
+    model.geom_rbound[geom], model.geom_aabb[geom] = primitive_bounds(model.geom_type[geom], size)
+
+
+def set_single_geom_body(model: mujoco.MjModel, geom: int, geom_type: int, size: Sequence[float], mass: float,
+                         friction: float) -> None:
+    """Make a body's only geom a box, sphere or cylinder of ``size``, ``mass`` and sliding ``friction``; the
+    body's inertia and bounding-volume hierarchy follow (the compiler copies a lone geom's inertia to its
+    body). A primitive's type has no compiled data of its own, so it can change here too."""
+    body = model.geom_bodyid[geom]
+    if model.body_geomnum[body] != 1:
+        raise ValueError("set_single_geom_body needs a body with exactly one geom")
+    if model.geom_type[geom] not in (BOX, SPHERE, CYLINDER):
+        raise ValueError(f"geom {geom} is not a box, sphere or cylinder")
+    model.geom_type[geom] = geom_type
+    set_geom_size(model, geom, size)
+    model.geom_friction[geom, 0] = friction
+    model.body_mass[body] = mass
+    model.body_inertia[body] = primitive_inertia(model.geom_type[geom], model.geom_size[geom], mass)
+    rebuild_body_bvh(model, body)
+
+
+def set_static_box(model: mujoco.MjModel, geom: int, pos: Sequence[float], half_size: Sequence[float]) -> None:
+    """Move and resize a box geom (call :func:`rebuild_body_bvh` on its body after)."""
+    model.geom_pos[geom] = pos
+    set_geom_size(model, geom, half_size)
+
+
+def set_object(model: mujoco.MjModel, geom_type: int, size: Sequence[float], mass: float, friction: float) -> None:
+    """:func:`set_object_shape` on a compiled model."""
+    geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "object0")
+    set_single_geom_body(model, geom, geom_type, size, mass, friction)
+
+
+def set_bumps(model: mujoco.MjModel, centres: np.ndarray, half_sizes: np.ndarray) -> None:
+    """:func:`add_bumps` on a compiled model that already has that many bumps: move and resize them."""
+    body = None
+    for k, (c, h) in enumerate(zip(centres, half_sizes)):
+        geom = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"bump{k}")
+        set_static_box(model, geom, [c[0], c[1], TABLE_TOP + h[2]], h)
+        body = model.geom_bodyid[geom]
+    if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"bump{len(centres)}") != -1:
+        raise ValueError(f"the model has more than {len(centres)} bumps")
+    if body is not None:
+        rebuild_body_bvh(model, body)
+
+
+def rebuild_body_bvh(model: mujoco.MjModel, body: int) -> None:
+    """Rebuild a body's bounding-volume hierarchy from its geoms' current poses and boxes, as the compiler
+    builds it: each node bounds its geoms; a node splits its geoms at the median along its longest axis.
+
+    Supports bodies whose inertial frame and geoms are not rotated (the world body here, and the object).
+    """
+    adr, num = model.body_bvhadr[body], model.body_bvhnum[body]
+    if num <= 0:
+        return
+    ipos = model.body_ipos[body].tolist()
+    first, count = model.body_geomadr[body], model.body_geomnum[body]
+    geoms = [g for g in range(first, first + count) if model.geom_contype[g] or model.geom_conaffinity[g]]
+    if list(model.body_iquat[body]) != [1, 0, 0, 0] or any(list(model.geom_quat[g]) != [1, 0, 0, 0]
+                                                           for g in geoms):
+        raise ValueError("rebuild_body_bvh supports unrotated geoms and inertial frames only")
+    # Each geom's box corners in the body's inertial frame, and its centre there (the split key).
+    corners, centre = {}, {}
+    for g in geoms:
+        c, h = model.geom_aabb[g].tolist()[:3], model.geom_aabb[g].tolist()[3:]
+        offset = [p - q for p, q in zip(model.geom_pos[g].tolist(), ipos)]
+        corners[g] = ([c[i] - h[i] + offset[i] for i in range(3)], [c[i] + h[i] + offset[i] for i in range(3)])
+        centre[g] = offset
+    aabb, child, nodeid, depth = [], [], [], []
+
+    def make(elements: list[int], level: int) -> int:
+        low = [min(_MJ_MAXVAL, *(corners[g][0][i] for g in elements)) for i in range(3)]
+        high = [max(-_MJ_MAXVAL, *(corners[g][1][i] for g in elements)) for i in range(3)]
+        for i in range(3):  # inflate flat boxes
+            if abs(low[i] - high[i]) < _MJ_EPS:
+                low[i], high[i] = low[i] - _MJ_EPS, high[i] + _MJ_EPS
+        index = len(aabb)
+        aabb.append([(high[i] + low[i]) / 2 for i in range(3)] + [(high[i] - low[i]) / 2 for i in range(3)])
+        child.append([-1, -1])
+        nodeid.append(-1)
+        depth.append(level)
+        if len(elements) == 1:
+            nodeid[index] = elements[0]
+            return index
+        edges = [high[i] - low[i] for i in range(3)]
+        axis = 0
+        if edges[1] >= edges[0] + _MJ_EPS:
+            axis = 1
+        if edges[2] >= edges[axis] + _MJ_EPS:
+            axis = 2
+        # the compiler's order: by centre along the axis (closer than mjEPS counts as equal), then geom order
+        order = sorted(elements, key=functools.cmp_to_key(lambda a, b: _split_order(centre, axis, a, b)))
+        half = len(order) // 2
+        child[index] = [make(order[:half], level + 1), make(order[half:], level + 1)]
+        return index
+
+    make(geoms, 0)
+    if len(aabb) != num:
+        raise ValueError(f"body {body}: rebuilt {len(aabb)} BVH nodes, the model has {num}")
+    model.bvh_aabb[adr:adr + num] = aabb
+    model.bvh_child[adr:adr + num] = child
+    model.bvh_nodeid[adr:adr + num] = nodeid
+    model.bvh_depth[adr:adr + num] = depth
+
+
+def _split_order(centre: dict, axis: int, a: int, b: int) -> int:
+    """The compiler's BVH element comparison: centre along ``axis`` beyond mjEPS, else geom order."""
+    if abs(centre[a][axis] - centre[b][axis]) > _MJ_EPS:
+        return -1 if centre[a][axis] < centre[b][axis] else 1
+    return (a > b) - (a < b)

@@ -226,11 +226,17 @@ class FetchComplexHookEnv(FetchHookEnv):
     8-9 small fixed bumps on the table. Object starts at x = 1.8 +- 0.05, y = 0.75 +- 0.05; the goal is
     (1.65, 0.75, 0.42). Success: object within 5 cm of the goal.
 
-    The object's geometry is part of the model, so each reset samples a scene and recompiles it
-    (70-95 ms measured, once per 100-step episode); the robot's settled start is reused, not recomputed.
+    Each reset samples a scene. Recompiling the model for it costs 70-95 ms (the robot's meshes), so a
+    model is compiled once per bump count (8 or 9: the number of geoms is fixed at compile time), the first
+    time an episode needs it, and each reset writes the episode's object shape, size, mass, friction and
+    bump layout into it, with what the compiler derives from them (``scene.set_object``,
+    ``scene.set_bumps``, ``mj_setConst``): the model then equals a fresh compile of the episode's scene
+    array for array, so the physics is that of the implementation that recompiled at every reset
+    (tests/test_hook_scene.py). The robot's settled start is shared.
     """
 
     shapes = ("box", "cylinder", "sphere")
+    geom_types = {"box": scene.BOX, "cylinder": scene.CYLINDER, "sphere": scene.SPHERE}
     size_range = (0.02, 0.035)
     mass_range = (0.5, 3.0)
     friction_range = (0.5, 1.2)
@@ -239,6 +245,8 @@ class FetchComplexHookEnv(FetchHookEnv):
 
     def __init__(self, **kwargs):
         self._variant = None
+        self._built_variant = None  # the variant edit_scene last built
+        self._compiled: dict[int, tuple[mujoco.MjModel, mujoco.MjData, object]] = {}  # by bump count
         super().__init__(**kwargs)
 
     # -- the scene variant ------------------------------------------------------------------------
@@ -264,6 +272,11 @@ class FetchComplexHookEnv(FetchHookEnv):
             "bump_centres": np.array(centres), "bump_halves": np.array(halves),
         }
 
+    @staticmethod
+    def variant_key(v: dict) -> int:
+        """What needs its own compiled model: the number of bumps (geoms)."""
+        return len(v["bump_centres"])
+
     def object_half_height(self) -> float:
         v = self._variant
         if v is None or v["shape"] == "sphere":
@@ -273,25 +286,54 @@ class FetchComplexHookEnv(FetchHookEnv):
     def edit_scene(self, spec):
         super().edit_scene(spec)
         v = self._variant or self.sample_variant(np.random.default_rng(0))
-        geom_type = {"box": scene.BOX, "cylinder": scene.CYLINDER, "sphere": scene.SPHERE}[v["shape"]]
-        scene.set_object_shape(spec, geom_type, v["size"], v["mass"], v["friction"])
+        scene.set_object_shape(spec, self.geom_types[v["shape"]], v["size"], v["mass"], v["friction"])
         scene.add_bumps(spec, v["bump_centres"], v["bump_halves"])
+        self._built_variant = v
 
-    def _rebuild(self) -> None:
-        """Recompile the model for the current variant, keeping the settled robot start."""
-        qpos, qvel, mocap = self.initial_qpos.copy(), self.initial_qvel.copy(), self.data.mocap_pos.copy()
-        self.mj_spec = self.build_spec()
-        self.model = self.mj_spec.compile()
-        self.data = mujoco.MjData(self.model)
-        self.model.vis.global_.offwidth = self.width
-        self.model.vis.global_.offheight = self.height
-        self._model_names = self._utils.MujocoModelNames(self.model)
+    def compile_variant(self, v: dict) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        """A freshly compiled model of variant ``v``'s scene, mocap welds reset as at set-up."""
+        current, self._variant = self._variant, v
+        try:
+            model = self.build_spec().compile()
+        finally:
+            self._variant = current
+        data = mujoco.MjData(model)
+        model.vis.global_.offwidth = self.width
+        model.vis.global_.offheight = self.height
+        self._utils.reset_mocap_welds(model, data)
+        return model, data
+
+    def write_variant(self, model: mujoco.MjModel, data: mujoco.MjData, v: dict) -> None:
+        """Write variant ``v`` into a model compiled for its number of bumps."""
+        scene.set_object(model, self.geom_types[v["shape"]], v["size"], v["mass"], v["friction"])
+        scene.set_bumps(model, v["bump_centres"], v["bump_halves"])
+        # Subtree masses, invweights, dof_M0, model statistics, as the compiler computes them: from a reset
+        # data (mj_setConst reads the mocap bodies' poses from it).
+        mujoco.mj_resetData(model, data)
+        mujoco.mj_setConst(model, data)
+
+    def _initialize_simulation(self):
+        super()._initialize_simulation()
+        self._compiled[self.variant_key(self._built_variant)] = (self.model, self.data, self._model_names)
+
+    def _use_variant(self, v: dict) -> None:
+        """Make ``self.model`` the episode's scene: the model compiled for its bump count, ``v`` written in."""
+        key = self.variant_key(v)
+        if key not in self._compiled:
+            model, data = self.compile_variant(v)
+            self._compiled[key] = (model, data, self._utils.MujocoModelNames(model))
+        model, data, names = self._compiled[key]
+        self.write_variant(model, data, v)
+        if model is self.model:
+            return
+        self.model, self.data, self._model_names = model, data, names
         self._resolve_addresses()
-        self._utils.reset_mocap_welds(self.model, self.data)
-        self.initial_qpos, self.initial_qvel = qpos, qvel
-        self.data.mocap_pos[:] = mocap
         if self.mujoco_renderer is not None:
+            # The viewers hold the other model's scene and GL context; close() alone keeps them (closed:
+            # they render black), so drop them too and let the next render make new ones.
             self.mujoco_renderer.close()
+            self.mujoco_renderer._viewers.clear()
+            self.mujoco_renderer.viewer = None
             self.mujoco_renderer.model, self.mujoco_renderer.data = self.model, self.data
 
     def variant(self) -> dict:
@@ -300,7 +342,7 @@ class FetchComplexHookEnv(FetchHookEnv):
 
     def _reset_sim(self):
         self._variant = self.sample_variant(self.np_random)
-        self._rebuild()
+        self._use_variant(self._variant)
         return super()._reset_sim()
 
     def sample_goal(self):
