@@ -215,3 +215,18 @@ def test_filmstrip_paths_share_their_start_and_video_frames(gl, tmp_path):
     frames = _gif_frames(tmp_path / "f.gif")
     assert r["video_frames"] == len(frames) == 2 * (model.horizon + 1)
     assert frames[0].shape == (SIZE, 2 * SIZE, 3)
+
+
+def test_report_embeds_a_filmstrip_saved_beside_the_sweep(tmp_path):
+    from test_report import make_sweep
+
+    from reskill_bench.analysis.report import build_report, filmstrip_files
+
+    sweep = make_sweep(tmp_path / "sweep")
+    files = {"tables/main.md": b"# table\n"}
+    assert filmstrip_files([sweep], files) == {} and files == {"tables/main.md": b"# table\n"}
+    Image.fromarray(np.full((8, 8, 3), 200, np.uint8)).save(sweep / "filmstrip.png")
+    build_report(sweep, tmp_path / "out")
+    copied = tmp_path / "out" / "plots" / "filmstrip.png"
+    assert copied.read_bytes() == (sweep / "filmstrip.png").read_bytes()
+    assert "![filmstrip](../plots/filmstrip.png)" in (tmp_path / "out" / "tables" / "main.md").read_text()

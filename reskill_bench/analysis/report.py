@@ -159,7 +159,26 @@ def build_report(results_dirs: Path | Sequence[Path], out: Path | None = None, r
         from reskill_bench.analysis.plots import plot_files
 
         files.update(plot_files(rep, reps=reps, seed=seed))
+        files.update(filmstrip_files(dirs, files))
     return rep, write_outputs(out, files)
+
+
+def filmstrip_files(dirs: Sequence[Path], files: dict[str, bytes]) -> dict[str, bytes]:
+    """Skill filmstrips saved at the top of a results directory as ``filmstrip*.png`` (``skills-eval MODEL
+    --filmstrip results/<sweep>/filmstrip.png`` of the sweep's skill model): copied into ``plots/`` and shown
+    at the end of ``tables/main.md`` (added to ``files`` in place). Copied, not drawn: drawing one runs the
+    simulator and torch, which the report does without."""
+    found: dict[str, bytes] = {}
+    for d in dirs:
+        for png in sorted(Path(d).glob("filmstrip*.png")):
+            name = f"plots/{png.name}" if f"plots/{png.name}" not in found else f"plots/{Path(d).name}-{png.name}"
+            found[name] = png.read_bytes()
+    if found and "tables/main.md" in files:
+        links = "".join(f"\n![{Path(k).stem}](../{k})\n" for k in found)
+        files["tables/main.md"] += ("\n## Skill filmstrips\n\nPrior (left) and N(0, I) (right) skills of the skill "
+                                    "model from a few start states, seen from above (`skills-eval --filmstrip`)."
+                                    f"\n{links}").encode()
+    return found
 
 
 def status_counts(rep: Report) -> dict[str, int]:
