@@ -17,6 +17,7 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import Logger
 
 from reskill_bench.methods import Method
 
@@ -59,6 +60,9 @@ class SB3Agent:
     def __init__(self, model, kind: str):
         self.model, self.kind = model, kind
         self._stats: dict[str, float] = {}
+        # An in-memory logger: SB3's default one makes an empty /tmp/SB3-<time> directory at every learn()
+        # even with nothing to write. The values it records (train/...) are still read back below.
+        model.set_logger(Logger(folder=None, output_formats=[]))
 
     @property
     def env_steps(self) -> int:
@@ -254,14 +258,18 @@ class SB3SACHER(Method):
     description = "SAC + hindsight experience replay (SB3 HerReplayBuffer) on the goal-env dict observation"
     config_class = SACHERConfig
 
-    def build_agent(self, task, config: SACHERConfig, seed, artifacts, env_fn):
-        from stable_baselines3 import HerReplayBuffer
-
+    def check_config(self, config: SACHERConfig) -> None:
         from reskill_bench.errors import unknown_name
 
+        super().check_config(config)
         if config.goal_selection_strategy not in ("future", "final", "episode"):
             raise unknown_name("goal_selection_strategy", config.goal_selection_strategy,
                                ("future", "final", "episode"))
+
+    def build_agent(self, task, config: SACHERConfig, seed, artifacts, env_fn):
+        from stable_baselines3 import HerReplayBuffer
+
+        self.check_config(config)
         kw = asdict(config)
         arch = kw.pop("net_arch")
         her = {"n_sampled_goal": kw.pop("n_sampled_goal"),

@@ -116,6 +116,9 @@ class Method:
     requires: ClassVar[tuple[str, ...]] = ()
     #: evaluation-only methods (``scripted``) are never trained: ``learn`` is not called
     evaluation_only: ClassVar[bool] = False
+    #: whether a run resumed from a checkpoint continues exactly as the uninterrupted run would (the contract
+    #: test holds every method that claims it to that); SB3-based methods restart the training episode
+    exact_resume: ClassVar[bool] = False
 
     def make_config(self, overrides: Mapping[str, Any] | None = None, task: str | None = None) -> Any:
         """The validated config: the ``preset`` named in ``overrides`` (if any), then the other overrides.
@@ -133,6 +136,11 @@ class Method:
         values.update(overrides)
         return validate_settings(self.name, self.config_class, values)
 
+    def check_config(self, config: Any) -> None:
+        """Refuse a resolved config no run can use, before any work starts (default: the generic rules of
+        :func:`check_config_values`). A method with constraints of its own extends this."""
+        check_config_values(f"method {self.name}", config)
+
     def artifacts(self, task: TaskSpec, config: Any, settings: ArtifactSettings) -> dict[str, ArtifactSpec]:
         """Offline prerequisites by name (default: none)."""
         return {}
@@ -140,6 +148,108 @@ class Method:
     def build_agent(self, task: TaskSpec, config: Any, seed: int, artifacts: Mapping[str, Path],
                     env_fn: Callable[[], gym.Env]) -> Agent:
         raise NotImplementedError
+
+
+#: Generic sanity rules for every method's resolved config (:func:`check_config_values`), by field name
+#: (the last part of a dotted path, lower-cased, matched whole or as a ``_``-suffix: ``flow_hidden`` is a
+#: ``hidden``). Sizes, rates, counts of updates and clips must be > 0; discounts, probabilities and fractions
+#: lie in [0, 1]; coefficients, warm-ups, noise scales and thresholds are >= 0. Every number is finite. A name
+#: none of these match (a plugin's ``gripper``) gets no sign rule: its meaning is its method's business.
+POSITIVE_NAMES = ("lr", "learning_rate", "batch_size", "n_steps", "epochs", "buffer_size", "hidden", "hidden_sizes",
+                  "net_arch", "arch", "mlp", "layers", "dim", "horizon", "interval", "clip_range", "clip_ratio", "tau",
+                  "train_freq", "rollout_steps", "max_grad_norm", "updates_per_episode", "updates_per_transition",
+                  "state_clip", "z_clip")
+NONNEGATIVE_NAMES = ("coef", "steps", "learning_starts", "transitions", "noise", "beta", "gate_c", "gate_k", "h",
+                     "n_sampled_goal", "threshold", "margin", "dither", "edge", "divergence", "alpha_init", "kl")
+UNIT_NAMES = ("gamma", "gae_lambda", "tau", "prob", "fraction")
+WIDTH_NAMES = ("hidden", "hidden_sizes", "net_arch", "arch", "mlp", "layers", "dim")
+#: widths (layer sizes, latent dims, layer counts) above this are typos, not experiments
+MAX_WIDTH = 2**16
+MAX_COUNT = 10**10
+#: fields that may take the value -1 (SB3: as many gradient steps as env steps)
+MINUS_ONE_OK = ("gradient_steps",)
+
+
+def _named(name: str, names: tuple[str, ...]) -> bool:
+    name = name.lower()
+    return any(name == n or name.endswith("_" + n) for n in names)
+
+
+def _number_problem(name: str, value: Any) -> str | None:
+    """Why ``value`` is not a sane value of setting ``name`` (None if it is, or if no rule knows the name)."""
+    import math
+
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    if isinstance(value, float) and not math.isfinite(value):
+        return f"must be a finite number, got {value}"
+    if name.lower().startswith("log_") or (_named(name, MINUS_ONE_OK) and value == -1):
+        return None
+    if _named(name, ("seed",)):
+        ok = isinstance(value, int) and 0 <= value < 2**32
+        return None if ok else f"must be an integer in [0, {2**32 - 1}], got {value}"
+    if _named(name, UNIT_NAMES):
+        if _named(name, ("tau",)):
+            return None if 0 < value <= 1 else f"must be in (0, 1], got {value}"
+        if _named(name, ("fraction",)):
+            return None if 0 <= value < 1 else f"must be in [0, 1), got {value}"
+        return None if 0 <= value <= 1 else f"must be in [0, 1], got {value}"
+    if _named(name, POSITIVE_NAMES):
+        if value <= 0:
+            return f"must be > 0, got {value}"
+    elif _named(name, NONNEGATIVE_NAMES):
+        if value < 0:
+            return f"must be >= 0, got {value}"
+    else:
+        return None
+    limit = MAX_WIDTH if _named(name, WIDTH_NAMES) else MAX_COUNT
+    if isinstance(value, int) and value > limit:
+        return f"must be at most {limit}, got {value}"
+    return None
+
+
+def check_config_values(owner: str, config: Any, prefix: str = "") -> None:
+    """Refuse a resolved config (a dataclass, possibly nested) with a value no run can use: NaN or infinite
+    numbers, negative sizes, zero batch sizes or learning rates, discounts outside [0, 1] (rules above).
+    Called for every trial before any work starts, so a sweep refuses a bad row before Ray starts.
+    ``owner`` starts the message (``method ppo``)."""
+    if not dataclasses.is_dataclass(config):
+        return
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        path = f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(value):
+            check_config_values(owner, value, f"{path}.")
+            continue
+        items = value if isinstance(value, (list, tuple)) else [value]
+        for item in items:
+            problem = _number_problem(f.name, item)
+            if problem:
+                raise UserError(f"{owner}: setting {path} {problem}")
+
+
+def _accepts_bool(hint: Any) -> bool:
+    import typing
+
+    if hint is bool or hint is Any:
+        return True
+    return any(_accepts_bool(a) for a in typing.get_args(hint))
+
+
+def refuse_booleans(method: str, config_class: type, values: Mapping[str, Any]) -> None:
+    """A boolean for a numeric setting is a mistake (pydantic would read ``true`` as 1): a UserError."""
+    import typing
+
+    try:
+        hints = typing.get_type_hints(config_class)
+    except Exception:  # noqa: BLE001  (unresolvable annotations: nothing to check against)
+        return
+    for key, value in values.items():
+        hint = hints.get(key)
+        seq = value if isinstance(value, (list, tuple)) else [value]
+        if hint is not None and not _accepts_bool(hint) and any(isinstance(v, bool) for v in seq):
+            raise UserError(f"method {method}: setting {key} expects {getattr(hint, '__name__', hint)}, "
+                            f"got a boolean ({value!r})")
 
 
 def check_setting_names(method: str, keys: Iterable[str], allowed: Iterable[str], also: str = "") -> None:
@@ -156,6 +266,7 @@ def check_setting_names(method: str, keys: Iterable[str], allowed: Iterable[str]
 
 def validate_settings(method: str, config_class: type, values: Mapping[str, Any]) -> Any:
     """``values`` validated and coerced into ``config_class`` (a dataclass); a bad value is one UserError line."""
+    refuse_booleans(method, config_class, values)
     try:
         return pydantic.TypeAdapter(config_class).validate_python(dict(values))
     except pydantic.ValidationError as exc:

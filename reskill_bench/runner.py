@@ -39,11 +39,13 @@ import numpy as np
 import pydantic
 import torch
 
-from reskill_bench.errors import UserError
+from reskill_bench.checks import EpisodesInt, SeedInt, StepsInt, bounded_int
+from reskill_bench.errors import UserError, first_line
 from reskill_bench.io import atomic_write_bytes, atomic_write_csv, atomic_write_json, atomic_write_text, read_json
 from reskill_bench.methods import ARTIFACT_PROFILES, ArtifactSettings, ArtifactSpec, Method, get_method
 from reskill_bench.tasks import TaskSpec, get_task
 
+CheckpointInt = bounded_int(1, 10**6)
 EVAL_SEED_BASE = 1_000_000  # evaluation episodes use seeds EVAL_SEED_BASE + i, disjoint from training seeds
 METRIC_COLUMNS = ("env_steps", "wall_s", "success_rate", "return_mean", "episode_length", "eval_episodes",
                   "steps_per_s")
@@ -56,12 +58,12 @@ class TrialConfig(pydantic.BaseModel):
 
     task: str
     method: str
-    seed: int = 0
-    env_steps: int = pydantic.Field(100_000, gt=0)
-    eval_every: int = pydantic.Field(10_000, gt=0)
-    eval_episodes: int = pydantic.Field(20, gt=0)
+    seed: SeedInt = 0
+    env_steps: StepsInt = 100_000
+    eval_every: StepsInt = 10_000
+    eval_episodes: EpisodesInt = 20
     #: write a checkpoint after every k-th evaluation
-    checkpoint_every: int = pydantic.Field(1, gt=0)
+    checkpoint_every: CheckpointInt = 1
     #: method settings (``--set key=value``), validated against the method's config class
     settings: dict[str, Any] = pydantic.Field(default_factory=dict)
     artifacts: str | ArtifactSettings = "default"
@@ -87,6 +89,7 @@ def resolve_config(trial: TrialConfig) -> tuple[TaskSpec, Method, Any, dict[str,
     task = get_task(trial.task)
     method = get_method(trial.method)
     config = method.make_config(trial.settings, task=task.name)
+    method.check_config(config)
     resolved = {
         "task": task.name, "method": trial.method, "method_class": f"{type(method).__module__}:{type(method).__name__}",
         "seed": trial.seed, "env_steps": trial.env_steps, "eval_every": trial.eval_every,
@@ -99,11 +102,11 @@ def resolve_config(trial: TrialConfig) -> tuple[TaskSpec, Method, Any, dict[str,
 
 
 def default_cache_dir() -> Path:
-    """``$RESKILL_BENCH_CACHE``, else the user's cache directory (on a cluster: shared storage)."""
-    env = os.environ.get("RESKILL_BENCH_CACHE")
-    if env:
-        return Path(env)
-    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "reskill-bench"
+    """The cache root (checkpoints and artifacts): :func:`reskill_bench.store.default_root`, the one rule
+    every command uses (on a cluster: shared storage)."""
+    from reskill_bench.store import default_root
+
+    return default_root()
 
 
 def resolve_artifacts(specs: Mapping[str, ArtifactSpec], store=None) -> dict[str, Path]:
@@ -210,7 +213,7 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
         return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # noqa: BLE001  (torch raises many types for torn or foreign files)
         raise UserError(f"checkpoint {path} is corrupt or not a reskill-bench checkpoint "
-                        f"({type(exc).__name__}: {str(exc).splitlines()[0][:120]}); move it away to start over") from None
+                        f"({type(exc).__name__}: {first_line(exc)[:120]}); move it away to start over") from None
 
 
 def run_trial(trial: TrialConfig, out_dir: str | os.PathLike, *, store=None, cache_dir: Path | None = None,
@@ -251,13 +254,22 @@ def run_trial(trial: TrialConfig, out_dir: str | os.PathLike, *, store=None, cac
     except (UserError, KeyboardInterrupt):
         raise
     except Exception as exc:
-        atomic_write_text(run.error, traceback.format_exc())
-        summary = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "config_hash": resolved["hash"]}
-        atomic_write_json(run.summary, summary)
+        _record_failed(run, exc, resolved["hash"])
         raise
     prov["ended"] = _now()
     atomic_write_json(run.provenance, prov)
     return summary
+
+
+def _record_failed(run: RunDir, exc: BaseException, config_hash: str) -> None:
+    """The failed run's traceback and summary, best effort: when the disk is full or read-only these writes
+    fail too, and the original error is the one to report (nothing complete is touched either way)."""
+    try:
+        atomic_write_text(run.error, traceback.format_exc())
+        atomic_write_json(run.summary, {"status": "failed", "error": f"{type(exc).__name__}: {exc}",
+                                        "config_hash": config_hash})
+    except OSError:
+        pass
 
 
 def _value_targets(row: dict[str, Any]) -> dict[str, float]:
@@ -271,7 +283,10 @@ def _train(trial, task, method, config, resolved, run: RunDir, store, cache_dir,
 
     artifacts = resolve_artifacts(method.artifacts(task, config, trial.artifact_settings()), store)
     seed_everything(trial.seed)
-    agent = method.build_agent(task, config, trial.seed, artifacts, lambda: task.make())
+    try:
+        agent = method.build_agent(task, config, trial.seed, artifacts, lambda: task.make())
+    except AssertionError as exc:  # learners (SB3) assert on their hyperparameters
+        raise UserError(f"method {trial.method}: its learner refuses these settings: {first_line(exc)}") from None
     eval_env = task.make()
 
     ckpt_file = checkpoint_path(resolved, run.path, cache_dir)

@@ -4,17 +4,19 @@ Datasets, skill models, BC policies and behavioural priors are *artifacts*: each
 its parameters and the version of the recipe that builds it, so it is stored under the hash of exactly
 those, built once, and reused by every later command that asks for the same thing.
 
-Layout under the root (default ``$RESKILL_BENCH_CACHE``, else ``~/.cache/reskill-bench``)::
+Layout under the root (default: :func:`default_root`)::
 
     <root>/<kind>/<key>/            one artifact (a directory; its files are the builder's business)
     <root>/<kind>/<key>/ARTIFACT.json   the manifest, written last: its presence means "complete"
-    <root>/<kind>/.<key>.tmp-<pid>-<rand>/   a build in progress (never read as an artifact)
+    <root>/<kind>/.<key>.tmp-<pid>@<host>-<rand>/   a build in progress (never read as an artifact)
     <root>/<kind>/.<key>.partial/       finished steps of a resumable build (see :meth:`partial_dir`)
 
 A build writes into a temporary directory next to the target and renames it into place in one
 ``os.rename``, after writing the manifest inside it. So a crash (Ctrl-C, ``kill -9``, power loss) leaves at
-worst a temporary directory, which :meth:`ArtifactStore.exists` never reports and :meth:`clean_partial`
-removes; a directory without a manifest is never mistaken for a complete artifact. On a multi-node cluster
+worst a temporary directory, which :meth:`ArtifactStore.exists` never reports; a directory without a
+manifest is never mistaken for a complete artifact. Opening a store removes the stale temporary directories
+(see :func:`is_stale_tmp`: their builder, on this host, is gone; or nothing touched them for a week), and
+:meth:`ArtifactStore.clean_partial` removes those of dead builders on request. On a multi-node cluster
 the root must be shared storage (rename is atomic within one filesystem).
 
 Example::
@@ -30,6 +32,7 @@ import hashlib
 import json
 import os
 import shutil
+import socket
 import tempfile
 import time
 from collections.abc import Callable, Mapping
@@ -39,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from reskill_bench.errors import UserError
+from reskill_bench.io import current_umask
 
 __all__ = ["ArtifactStore", "canonical_json", "default_root", "MANIFEST", "ENV_VAR"]
 
@@ -46,10 +50,21 @@ ENV_VAR = "RESKILL_BENCH_CACHE"
 MANIFEST = "ARTIFACT.json"
 
 
+#: a temporary build directory nothing has touched for this long is debris whoever made it
+STALE_TMP_AGE_S = 7 * 24 * 3600.0
+
+
 def default_root() -> Path:
-    """``$RESKILL_BENCH_CACHE`` if set, else ``~/.cache/reskill-bench``."""
-    env = os.environ.get(ENV_VAR)
-    return Path(env).expanduser() if env else Path.home() / ".cache" / "reskill-bench"
+    """The one cache root of every command (artifacts and trial checkpoints): ``$RESKILL_BENCH_CACHE`` if
+    set and not empty, else ``$XDG_CACHE_HOME/reskill-bench`` if that is an absolute path (the XDG rule),
+    else ``~/.cache/reskill-bench``."""
+    env = os.environ.get(ENV_VAR, "").strip()
+    if env:
+        return Path(env).expanduser()
+    xdg = os.environ.get("XDG_CACHE_HOME", "").strip()
+    if xdg and Path(xdg).is_absolute():
+        return Path(xdg) / "reskill-bench"
+    return Path.home() / ".cache" / "reskill-bench"
 
 
 def _plain(value: Any) -> Any:
@@ -85,8 +100,22 @@ class ArtifactStore:
     changes for the same params, so old artifacts are not reused).
     """
 
-    def __init__(self, root: str | os.PathLike | None = None):
+    def __init__(self, root: str | os.PathLike | None = None, clean: bool = True):
         self.root = Path(root).expanduser() if root is not None else default_root()
+        if clean:
+            self._remove_stale_tmp()
+
+    def _remove_stale_tmp(self) -> None:
+        """Remove stale temporary build directories (see :func:`is_stale_tmp`); a store that cannot be
+        listed is left alone (the command that needs it reports why)."""
+        try:
+            kinds = [p for p in self.root.iterdir() if p.is_dir()] if self.root.is_dir() else []
+            for d in kinds:
+                for p in d.iterdir():
+                    if is_stale_tmp(p):
+                        shutil.rmtree(p, ignore_errors=True)
+        except OSError:
+            pass
 
     def __repr__(self) -> str:
         return f"ArtifactStore({str(self.root)!r})"
@@ -153,8 +182,9 @@ class ArtifactStore:
         if self.exists(kind, key):
             return target
         target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{key}.tmp-{os.getpid()}-", dir=target.parent))
+        tmp = Path(tempfile.mkdtemp(prefix=f".{key}.tmp-{os.getpid()}@{_host()}-", dir=target.parent))
         try:
+            os.chmod(tmp, 0o777 & ~current_umask())  # mkdtemp's 0o700 would hide the artifact from others
             extra = builder(tmp) or {}
             manifest = {
                 "kind": kind, "key": key, "version": version, "params": _plain(params),
@@ -201,20 +231,56 @@ def _check_kind(kind: str) -> None:
         raise ValueError(f"artifact kind must be a plain name, got {kind!r}")
 
 
+def _host() -> str:
+    return (socket.gethostname() or "host").replace("/", "_")[:64]
+
+
 def _tmp_pid(name: str) -> int | None:
     try:
-        return int(name.split(".tmp-", 1)[1].split("-", 1)[0])
+        return int(name.split(".tmp-", 1)[1].split("-", 1)[0].split("@", 1)[0])
     except (IndexError, ValueError):
         return None
 
 
+def _tmp_host(name: str) -> str | None:
+    """The builder's host recorded in a temporary directory's name (None in names from before hosts were)."""
+    rest = name.split(".tmp-", 1)[1] if ".tmp-" in name else ""
+    if "@" not in rest:
+        return None
+    return rest.split("@", 1)[1].rsplit("-", 1)[0]
+
+
+def is_stale_tmp(p: Path, now: float | None = None) -> bool:
+    """Whether ``p`` is a temporary build directory (``.<key>.tmp-<pid>@<host>-<rand>``) that no live build
+    owns: made on this host by a process that is gone, or (another host's, or an older name without a
+    host, whose process this host cannot check) untouched for :data:`STALE_TMP_AGE_S`. A name without a
+    host whose pid is not alive here counts as stale after a day."""
+    if not (p.name.startswith(".") and ".tmp-" in p.name):
+        return False
+    try:
+        age = (now or time.time()) - p.stat().st_mtime
+    except OSError:
+        return False
+    if age >= STALE_TMP_AGE_S:
+        return True
+    pid, host = _tmp_pid(p.name), _tmp_host(p.name)
+    if pid is None:
+        return False
+    if host == _host():
+        return not _pid_alive(pid)
+    return host is None and age >= 24 * 3600.0 and not _pid_alive(pid)
+
+
 def _pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists on this host (one of another user's counts)."""
+    if pid <= 0:
+        return False
     try:
         os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
     except PermissionError:
         return True
+    except (ProcessLookupError, OverflowError, ValueError):
+        return False
     return True
 
 

@@ -42,7 +42,7 @@ import h5py
 import numpy as np
 
 from reskill_bench.data.windows import Windows
-from reskill_bench.errors import UserError
+from reskill_bench.errors import UserError, first_line
 
 FORMAT = "reskill-bench/demonstrations"
 FORMAT_VERSION = 1
@@ -154,7 +154,7 @@ def _open(p: Path) -> h5py.File:
     try:
         f = h5py.File(p, "r")
     except OSError as exc:
-        raise UserError(f"corrupt dataset file {p}: {str(exc).splitlines()[0]}") from None
+        raise UserError(f"corrupt dataset file {p}: {first_line(exc)}") from None
     if f.attrs.get("format") != FORMAT:
         f.close()
         raise UserError(f"{p} is not a reskill-bench demonstration dataset (no format={FORMAT!r})")
@@ -170,7 +170,7 @@ def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
     except UserError:
         raise
     except (OSError, KeyError, ValueError) as exc:
-        raise UserError(f"corrupt dataset file {p}: {type(exc).__name__}: {str(exc).splitlines()[0]}") from None
+        raise UserError(f"corrupt dataset file {p}: {type(exc).__name__}: {first_line(exc)}") from None
 
 
 _FIELDS = (("observation", b"observations/observation"), ("achieved_goal", b"observations/achieved_goal"),
@@ -210,7 +210,7 @@ def load_dataset(path: str | os.PathLike) -> Dataset:
     except UserError:
         raise
     except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
-        raise UserError(f"corrupt dataset file {p}: {type(exc).__name__}: {str(exc).splitlines()[0]}") from None
+        raise UserError(f"corrupt dataset file {p}: {type(exc).__name__}: {first_line(exc)}") from None
     for ep in episodes:
         if ep.observation.shape[0] != len(ep) + 1:
             raise UserError(f"corrupt dataset file {p}: episode {ep.attrs.get('id')} has inconsistent lengths")
