@@ -4,6 +4,10 @@ Local by default (an embedded Ray started for the sweep and stopped after it); `
 existing cluster (``ray start --head``). On several nodes the results directory and the artifact cache
 (``$RESKILL_BENCH_CACHE``) must be on storage every node sees: workers write there directly.
 
+One sweep at a time holds a results directory (``<out>/.sweep.lock``, see :mod:`reskill_bench.sweep.lock`):
+a second sweep on it refuses. A ``resources.cpus_per_trial`` larger than the cluster's CPUs is refused
+before any trial is submitted (Ray would otherwise wait for ever for a node that large).
+
 What a re-run does, trial by trial: a complete trial whose config hash is unchanged is skipped; one whose
 config changed is moved to ``superseded/`` (nothing is deleted) and runs afresh; an incomplete one resumes
 from its checkpoint. A trial that raises, or whose worker process dies, is run again up to
@@ -25,9 +29,11 @@ from typing import Any
 
 import yaml
 
+from reskill_bench.errors import UserError
 from reskill_bench.io import atomic_write_json, atomic_write_text, read_json
 from reskill_bench.methods import ArtifactSpec
 from reskill_bench.runner import RunDir, default_cache_dir
+from reskill_bench.sweep.lock import sweep_lock
 from reskill_bench.sweep.spec import SweepSpec, Trial, expand, trial_artifacts
 
 
@@ -164,6 +170,18 @@ def _start_ray(address: str | None, threads: int):
     return ray, True
 
 
+def _ray_running() -> bool:
+    ray = sys.modules.get("ray")
+    return bool(ray is not None and getattr(ray, "is_initialized", lambda: False)())
+
+
+def check_cpus(cpus_per_trial: int, available: float, where: str) -> None:
+    """A trial needs ``cpus_per_trial`` CPUs on one node; more than the cluster has can never be scheduled."""
+    if cpus_per_trial > available:
+        raise UserError(f"resources.cpus_per_trial is {cpus_per_trial} but {where} has {available:g} CPUs; "
+                        f"set cpus_per_trial to at most {int(available)}")
+
+
 def _error_line(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()
     return f"{type(exc).__name__}: {text[-1] if text else ''}"[:300]
@@ -175,15 +193,23 @@ def run_sweep(spec: SweepSpec, out_dir: str | os.PathLike, *, address: str | Non
     """Run every trial of ``spec`` that is not complete yet; see the module docstring."""
     from tqdm import tqdm
 
-    from reskill_bench.store import ArtifactStore
-
     log = log or (lambda msg: print(msg, file=sys.stderr))
     out_dir = Path(out_dir).resolve()
     cache = Path(cache_dir or default_cache_dir()).resolve()
     trials = expand(spec)
+    if address is None and not _ray_running():  # the local Ray this sweep starts gets every core
+        check_cpus(spec.resources.cpus_per_trial, os.cpu_count() or 1, "this machine")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with sweep_lock(out_dir, log):
+        return _run_locked(spec, trials, out_dir, cache, address, parallel, progress, spec_text, log, tqdm)
+
+
+def _run_locked(spec, trials, out_dir: Path, cache: Path, address, parallel, progress, spec_text, log,
+                tqdm) -> SweepResult:
+    from reskill_bench.store import ArtifactStore
+
     groups = classify(trials, out_dir)
     result = SweepResult(total=len(trials), skipped=[str(t.run_path) for t in groups["complete"]])
-    out_dir.mkdir(parents=True, exist_ok=True)
     _write_spec(out_dir, spec, spec_text)
     for t in groups["stale"]:  # a changed config: keep the old run, out of the way
         src = out_dir / t.run_path
@@ -199,8 +225,9 @@ def run_sweep(spec: SweepSpec, out_dir: str | os.PathLike, *, address: str | Non
 
     threads = spec.resources.cpus_per_trial
     ray, started = _start_ray(address, threads)
-    store = ArtifactStore(cache)
     try:
+        check_cpus(threads, float(ray.cluster_resources().get("CPU", 0)), "the Ray cluster")
+        store = ArtifactStore(cache)
         failed_artifacts = _build_artifacts(ray, pending, store, cache, result, log)
         _run_trials(ray, spec, pending, out_dir, cache, parallel, threads, result, failed_artifacts, progress,
                     log, tqdm)
@@ -311,6 +338,10 @@ def _write_spec(out_dir: Path, spec: SweepSpec, spec_text: str | None) -> None:
     """``sweep.yaml``: the resolved spec (a previous, different one is kept beside it)."""
     resolved = yaml.safe_dump(json.loads(spec.model_dump_json()), sort_keys=False)
     target = out_dir / "sweep.yaml"
-    if target.exists() and target.read_text() != resolved:
+    try:
+        old = target.read_text() if target.exists() else resolved
+    except (OSError, UnicodeDecodeError):
+        old = None  # unreadable: keep it beside the new one all the same
+    if old != resolved:
         shutil.copy(target, out_dir / f"sweep.{time.strftime('%Y%m%dT%H%M%S')}.yaml")
     atomic_write_text(target, resolved)
