@@ -3,7 +3,9 @@
 Each verb lives in its own module under :mod:`reskill_bench.commands` and exposes
 ``register(subparsers)``, which adds its parser and sets ``func`` to a callable taking the parsed
 arguments and returning an exit status. A :class:`~reskill_bench.errors.UserError` raised anywhere below
-becomes one line on stderr and exit status 2.
+becomes one line on stderr and exit status 2; so do a malformed command line (argparse's error, without
+its usage block), a failed file operation (``OSError``: the path, the reason and the errno name, e.g. a full
+disk) and running out of memory. Anything else is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
@@ -13,14 +15,24 @@ import importlib
 import sys
 
 from reskill_bench import __version__
-from reskill_bench.errors import UserError
+from reskill_bench.errors import UserError, os_error_line
 
 # Order here is the order `--help` lists the verbs in.
 COMMANDS = ["tasks", "methods", "collect", "export_minari", "train_skills", "skills_eval", "run", "sweep", "report", "render", "bench"]
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line on stderr (no usage block), exit status 2.
+
+    Sub-parsers inherit the class (``add_subparsers`` makes parsers of the parent's type)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        text = " ".join(message.split())
+        self.exit(2, f"{self.prog}: error: {text} (see `{self.prog} --help`)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="reskill-bench",
         description="Benchmark and ablation harness for skill-based RL in robot manipulation.",
         epilog="Run `reskill-bench VERB --help` for a verb's options and examples.",
@@ -38,22 +50,48 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _keep_caches_in_ours() -> None:
+    """Torch's compiler cache (``torchinductor_<user>``, made in $TMPDIR as soon as an optimizer is built)
+    goes under the harness's cache root unless the user placed it: nothing is written outside --out and the
+    cache."""
+    import os
+
+    if "TORCHINDUCTOR_CACHE_DIR" not in os.environ:
+        from reskill_bench.store import default_root
+
+        os.environ["TORCHINDUCTOR_CACHE_DIR"] = str(default_root().absolute() / "torchinductor")
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, or a malformed command line (already printed)
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
     if not getattr(args, "func", None):
         parser.print_help()
+        print(f"reskill-bench: error: no verb given (one of: {', '.join(c.replace('_', '-') for c in COMMANDS)})",
+              file=sys.stderr)
         return 2
+    prog = f"reskill-bench {args.command}"
     try:
+        _keep_caches_in_ours()
         return int(args.func(args) or 0)
     except UserError as exc:
-        print(f"reskill-bench {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        print(f"{prog}: error: {_one_line(exc) or type(exc).__name__}", file=sys.stderr)
+    except OSError as exc:  # a full disk, a read-only directory, a file that vanished: the user's to fix
+        print(f"{prog}: error: {_one_line(os_error_line(exc))}", file=sys.stderr)
+    except MemoryError:
+        print(f"{prog}: error: out of memory (a size or count setting is too large for this machine)",
+              file=sys.stderr)
     except KeyboardInterrupt:
-        print(f"reskill-bench {args.command}: interrupted", file=sys.stderr)
+        print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+    return 2
 
 
 if __name__ == "__main__":

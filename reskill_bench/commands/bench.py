@@ -6,6 +6,7 @@ import argparse
 
 import gymnasium as gym
 
+from reskill_bench.checks import int_range, seed_type
 from reskill_bench.tasks import get_task, list_tasks
 
 EXAMPLES = """examples:
@@ -25,9 +26,10 @@ def register(subparsers) -> None:
     e.add_argument("--task", default="fetch-push-stock",
                    help="harness task to time (default: the stock-equivalent push, same physics as FetchPush-v4)")
     e.add_argument("--all", action="store_true", help="time every registered task")
-    e.add_argument("--steps", type=int, default=1000, help="env steps per round (default 1000)")
-    e.add_argument("--rounds", type=int, default=5, help="interleaved rounds; medians are reported (default 5)")
-    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--steps", type=int_range(1, 10**8), default=1000, help="env steps per round (default 1000)")
+    e.add_argument("--rounds", type=int_range(1, 1000), default=5,
+                   help="interleaved rounds; medians are reported (default 5)")
+    e.add_argument("--seed", type=seed_type, default=0)
     e.add_argument("--suite", choices=("fetch", "metaworld", "robosuite"), default="fetch",
                    help="reference env and tasks: fetch (stock FetchPush-v4), metaworld (raw Meta-World/MT1 "
                         "push-v3 vs every Meta-World task), robosuite (the port's Lift vs its costlier settings "
@@ -36,12 +38,12 @@ def register(subparsers) -> None:
 
 
 def run_env(args: argparse.Namespace) -> int:
+    tasks = list_tasks() if args.all else [get_task(args.task)]  # a bad name fails before the imports
     import gymnasium_robotics
 
     from reskill_bench.bench.env_speed import compare
 
     gym.register_envs(gymnasium_robotics)
-    tasks = list_tasks() if args.all else [get_task(args.task)]
     ids = {"stock FetchPush-v4": "FetchPush-v4", **{t.name: t.gym_id for t in tasks}}
     if args.suite == "metaworld":
         import metaworld  # noqa: F401  (registers Meta-World/MT1)

@@ -8,6 +8,7 @@ from typing import Any
 
 import yaml
 
+from reskill_bench.checks import MAX_STEPS, MAX_THREADS, check_output_dir, int_range, nonempty, seed_type
 from reskill_bench.errors import UserError
 
 EXAMPLES = """examples:
@@ -27,8 +28,10 @@ def parse_settings(pairs: list[str] | None) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for pair in pairs or []:
         key, sep, value = pair.partition("=")
-        if not sep or not key:
+        if not sep or not key.strip():
             raise UserError(f"--set expects key=value, got {pair!r}")
+        if key.strip() in out:
+            raise UserError(f"--set {key.strip()} is given twice")
         try:
             parsed = yaml.safe_load(value) if value else ""
         except yaml.YAMLError:
@@ -40,16 +43,18 @@ def parse_settings(pairs: list[str] | None) -> dict[str, Any]:
 def register(subparsers) -> None:
     p = subparsers.add_parser("run", help="train and evaluate one trial", epilog=EXAMPLES,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--method", required=True, help="registered method name, or package.module:Class")
-    p.add_argument("--task", required=True, help="task name (see `reskill-bench tasks`)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--steps", type=int, default=100_000, help="env steps of training (default 100000)")
-    p.add_argument("--eval-every", type=int, default=None, help="env steps between evaluations (default steps/10)")
-    p.add_argument("--eval-episodes", type=int, default=20)
+    p.add_argument("--method", required=True, type=nonempty, help="registered method name, or package.module:Class")
+    p.add_argument("--task", required=True, type=nonempty, help="task name (see `reskill-bench tasks`)")
+    p.add_argument("--seed", type=seed_type, default=0, help="trial seed in [0, 2**32) (default 0)")
+    p.add_argument("--steps", type=int_range(1, MAX_STEPS), default=100_000,
+                   help="env steps of training (default 100000)")
+    p.add_argument("--eval-every", type=int_range(1, MAX_STEPS), default=None,
+                   help="env steps between evaluations (default steps/10)")
+    p.add_argument("--eval-episodes", type=int_range(1, 10**5), default=20, help="episodes per evaluation (default 20)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="method setting (repeatable)")
     p.add_argument("--artifacts", default="default", help="artifact profile: small, default or paper")
-    p.add_argument("--out", type=Path, default=None, help="run directory (default runs/<task>/<method>/seed-<k>)")
-    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    p.add_argument("--out", default=None, help="run directory (default runs/<task>/<method>/seed-<k>)")
+    p.add_argument("--threads", type=int_range(1, MAX_THREADS), default=1, help="torch threads (default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -57,11 +62,9 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     import pydantic
 
-    from reskill_bench.runner import TrialConfig, run_trial
+    from reskill_bench.runner import TrialConfig, default_cache_dir, resolve_config, run_trial
 
-    if args.steps <= 0:
-        raise UserError("--steps must be positive")
-    eval_every = args.eval_every or max(1, args.steps // 10)
+    eval_every = args.eval_every if args.eval_every is not None else max(1, args.steps // 10)
     try:
         trial = TrialConfig(task=args.task, method=args.method, seed=args.seed, env_steps=args.steps,
                             eval_every=eval_every, eval_episodes=args.eval_episodes,
@@ -70,7 +73,10 @@ def run(args: argparse.Namespace) -> int:
         err = exc.errors()[0]
         raise UserError(f"{'.'.join(map(str, err['loc']))}: {err['msg']}") from None
     trial.artifact_settings()
-    out = args.out or Path("runs") / args.task / args.method.replace(":", "_") / f"seed-{args.seed}"
+    resolve_config(trial)  # names and settings, before anything is written
+    out = check_output_dir(args.out if args.out is not None else (
+        Path("runs") / args.task / args.method.replace(":", "_") / f"seed-{args.seed}"), "--out")
+    check_output_dir(default_cache_dir(), "the cache directory (checkpoints)")
     summary = run_trial(trial, out, progress=not args.quiet, torch_threads=args.threads)
     if not summary.get("skipped"):
         print(f"{out}: {summary['status']}, final success {summary['final_success_rate']:.2f} "

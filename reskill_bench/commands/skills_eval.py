@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from reskill_bench.checks import check_output_file, float_range, int_range, seed_type
 from reskill_bench.errors import UserError
 from reskill_bench.io import atomic_write_json
 
@@ -44,14 +45,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("model", metavar="MODEL", help="skill-model checkpoint (model.pt, or its artifact directory)")
     p.add_argument("--task", required=True, help="task whose start states are sampled (e.g. fetch-slippery-push)")
-    p.add_argument("--samples", type=int, default=200, help="start states (episodes) per source (default 200)")
-    p.add_argument("--skills-per-episode", type=int, default=None,
+    p.add_argument("--samples", type=int_range(1, 10**6), default=200,
+                   help="start states (episodes) per source (default 200)")
+    p.add_argument("--skills-per-episode", type=int_range(1, 10**4), default=None,
                    help="skills chained from each start state (default: a whole episode, task horizon / H; "
                         "1 tests reset states only)")
-    p.add_argument("--threshold", type=float, default=0.01, help="object displacement in metres (default 0.01)")
-    p.add_argument("--seed", type=int, default=0, help="first reset seed; also seeds z draws and bootstrap")
+    p.add_argument("--threshold", type=float_range(0.0, 10.0, lo_open=True), default=0.01,
+                   help="object displacement in metres (default 0.01)")
+    p.add_argument("--seed", type=seed_type, default=0, help="first reset seed; also seeds z draws and bootstrap")
     p.add_argument("--object", default="object0", help="the task object whose motion is tested")
-    p.add_argument("--fidelity-episodes", type=int, default=100, metavar="N",
+    p.add_argument("--fidelity-episodes", type=int_range(0, 10**5), default=100, metavar="N",
                    help="oracle episodes per demonstrator for the fidelity figures (default 100; 0 skips them)")
     p.add_argument("--dataset", help="dataset for the held-out reconstruction MSE (default: the model's own)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -121,6 +124,7 @@ def evaluate_skills(model_path: str, task: str, *, samples: int = 200, skills_pe
         skills_per_episode = max(1, spec.horizon // model.horizon)
     env = spec.make()
     try:
+        _check_object(env, object_name, seed)
         bar = tqdm(total=samples, desc=f"skills-eval {task}", disable=not progress, dynamic_ncols=True)
         rollouts = run_skill_analysis(model, env, samples=samples, seed=seed, skills_per_episode=skills_per_episode,
                                       object_name=object_name, progress=bar)
@@ -143,6 +147,16 @@ def evaluate_skills(model_path: str, task: str, *, samples: int = 200, skills_pe
         result["fidelity"] = measure_fidelity(model, task, episodes=fidelity_episodes, seed=seed, progress=bar)
         bar.close()
     return result
+
+
+def _check_object(env, name: str, seed: int) -> None:
+    """``--object`` names an object of the task (a UserError listing the way to name one otherwise)."""
+    env.reset(seed=seed)
+    try:
+        env.unwrapped.object_position(name)
+    except (KeyError, ValueError, IndexError, AttributeError) as exc:
+        raise UserError(f"--object {name!r} is not an object of this task (object0 is its manipulated object; "
+                        f"{type(exc).__name__})") from None
 
 
 def _print_human(r: dict[str, Any]) -> None:
@@ -175,6 +189,12 @@ def run(args: argparse.Namespace) -> int:
     import torch  # here, not at the top: building the CLI's parser must not pay torch's ~500 MB
 
     torch.set_num_threads(1)  # one env, batch-1 decoding: more threads only cost
+    if args.out is not None:
+        check_output_file(args.out, "--out")
+    if args.dataset:
+        from reskill_bench.data.dataset import read_metadata
+
+        read_metadata(args.dataset)  # missing or corrupt: one line now, not after the analysis
     from reskill_bench.skills import filmstrip
 
     filmstrip.check_paths(args.filmstrip, args.filmstrip_video)

@@ -24,6 +24,12 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.suite is not None:
+        suites = sorted({t.suite for t in list_tasks()})
+        if args.suite not in suites:
+            from reskill_bench.errors import unknown_name
+
+            raise unknown_name("suite", args.suite, suites)
     tasks = list_tasks(role=args.role, suite=args.suite)
     if args.json:
         print(json.dumps([t.as_dict() for t in tasks], indent=2))

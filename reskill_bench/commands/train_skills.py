@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from reskill_bench.checks import MAX_THREADS, check_output_dir, check_output_file, int_range, nonempty
 from reskill_bench.errors import UserError, unknown_name
 from reskill_bench.io import atomic_copy
+from reskill_bench.methods import check_config_values
 
 EPILOG = """\
 examples:
@@ -30,14 +32,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Train a skill model on a demonstration dataset; cached by dataset hash and config.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("dataset", metavar="DATASET", help="a dataset written by `reskill-bench collect`")
+    p.add_argument("dataset", metavar="DATASET", type=nonempty, help="a dataset written by `reskill-bench collect`")
     p.add_argument("--model", default="reskill", help="skill model (default reskill)")
     p.add_argument("--config", default="paper", help="named config: paper (default) or released")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config field (repeatable)")
     p.add_argument("--out", help="also copy the trained checkpoint to this path")
-    p.add_argument("--cache", help="artifact store root (default $RESKILL_BENCH_CACHE or ~/.cache/reskill-bench)")
-    p.add_argument("--threads", type=int, help="torch threads (default: torch's own choice)")
+    p.add_argument("--cache", help="artifact store root (default $RESKILL_BENCH_CACHE, else "
+                                    "$XDG_CACHE_HOME/reskill-bench, else ~/.cache/reskill-bench)")
+    p.add_argument("--threads", type=int_range(1, MAX_THREADS), help="torch threads (default: torch's own choice)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -48,18 +51,24 @@ def run(args: argparse.Namespace) -> int:
     from reskill_bench.io import read_json
     from reskill_bench.skills.build import MODEL_FILE, build_skill_model
     from reskill_bench.skills.config import get_config, parse_overrides
-    from reskill_bench.store import ArtifactStore
+    from reskill_bench.store import ArtifactStore, default_root
 
     if args.model not in MODELS:
         raise unknown_name("skill model", args.model, MODELS)
-    if args.threads is not None:
-        if args.threads < 1:
-            raise UserError("--threads must be >= 1")
-        torch.set_num_threads(args.threads)
+    keys = [pair.partition("=")[0].strip() for pair in args.overrides]
+    twice = next((k for i, k in enumerate(keys) if k in keys[:i]), None)
+    if twice is not None:
+        raise UserError(f"--set {twice} is given twice")
     config = get_config(args.config, parse_overrides(args.overrides))
+    check_config_values(f"skill config {config.name}", config)
     dataset = Path(args.dataset).expanduser()
     if not dataset.exists():
         raise UserError(f"dataset {args.dataset!r} does not exist")
+    if args.out is not None:
+        check_output_file(args.out, "--out")
+    check_output_dir(args.cache if args.cache else default_root(), "--cache")
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
     store = ArtifactStore(args.cache) if args.cache else ArtifactStore()
     path, trained = build_skill_model(dataset, config, model=args.model, store=store,
                                       progress=not args.no_progress)
