@@ -73,11 +73,13 @@ def _library_present(backend: str) -> bool:
 
 
 def _gl_env(backend: str) -> dict[str, str]:
+    """The environment that selects ``backend``: MuJoCo insists that PYOPENGL_PLATFORM matches it (robosuite,
+    once imported, leaves MUJOCO_GL=egl and PYOPENGL_PLATFORM=egl behind in ``os.environ``)."""
     env = dict(os.environ, MUJOCO_GL=backend)
     if backend == "glfw":
         env.pop("PYOPENGL_PLATFORM", None)
     else:
-        env.setdefault("PYOPENGL_PLATFORM", backend)
+        env["PYOPENGL_PLATFORM"] = backend
     return env
 
 
@@ -110,27 +112,38 @@ def _load_triton_first() -> None:
 def ensure_gl() -> str:
     """The OpenGL backend this process renders with, set in ``MUJOCO_GL`` (and ``PYOPENGL_PLATFORM``).
 
-    A ``MUJOCO_GL`` the user set is the only one tried; otherwise :data:`BACKENDS` in order, skipping those
-    whose library is absent. Gymnasium's MuJoCo renderer reads ``MUJOCO_GL`` when it creates its context
-    and PyOpenGL reads ``PYOPENGL_PLATFORM`` when first imported, so setting them here, before any env
-    renders, is early enough even though ``mujoco`` itself is already imported.
+    ``MUJOCO_GL``, when set, is tried first; then :data:`BACKENDS` in order, skipping those whose library is
+    absent (a set ``MUJOCO_GL`` that fails is replaced with a note on stderr, unless PyOpenGL is already
+    imported: its platform is then fixed for the process). Gymnasium's MuJoCo renderer reads ``MUJOCO_GL``
+    when it creates its context and PyOpenGL reads ``PYOPENGL_PLATFORM`` when first imported, so setting
+    them here, before any env renders, is early enough even though ``mujoco`` itself is already imported.
     """
     global _chosen
     if _chosen is not None:
         return _chosen
     wanted = os.environ.get("MUJOCO_GL", "").strip().lower()
-    candidates = [wanted] if wanted else [b for b in BACKENDS if _library_present(b)]
+    candidates = [wanted] if wanted else []
+    if not (wanted and "OpenGL" in sys.modules):
+        candidates += [b for b in BACKENDS if b != wanted and _library_present(b)]
     failures = []
     for backend in candidates:
         ok, why = _probe(backend)
         if ok:
+            if failures:
+                print(f"reskill-bench: note: {failures[0]}; rendering with MUJOCO_GL={backend}", file=sys.stderr)
             _load_triton_first()
-            os.environ.update({k: v for k, v in _gl_env(backend).items() if k in ("MUJOCO_GL", "PYOPENGL_PLATFORM")})
+            env = _gl_env(backend)
+            os.environ["MUJOCO_GL"] = backend
+            if "PYOPENGL_PLATFORM" in env:
+                os.environ["PYOPENGL_PLATFORM"] = env["PYOPENGL_PLATFORM"]
+            else:
+                os.environ.pop("PYOPENGL_PLATFORM", None)
             _chosen = backend
             return backend
-        failures.append(f"{backend}: {why}")
+        failures.append(f"MUJOCO_GL={backend} cannot render here ({why})" if backend == wanted
+                        else f"{backend}: {why}")
     if wanted:
-        raise NoGLBackend(f"MUJOCO_GL={wanted} cannot render here ({failures[0]}); {GL_HINT}")
+        raise NoGLBackend(f"{'; '.join(failures)}; {GL_HINT}")
     tried = f" (tried {'; '.join(failures)})" if failures else " (no OSMesa or EGL library, no display)"
     raise NoGLBackend(f"no OpenGL backend can render on this machine{tried}; {GL_HINT}")
 

@@ -50,6 +50,7 @@ def _one_line_error(capsys) -> str:
 def test_no_gl_backend_is_one_line_naming_the_package(monkeypatch, capsys):
     monkeypatch.setattr(render, "_chosen", None)
     monkeypatch.delenv("MUJOCO_GL", raising=False)
+    monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)  # restored after the test, as MUJOCO_GL is
     monkeypatch.setattr(render, "_library_present", lambda backend: False)
     assert main(["render", "--method", "scripted", "--task", TASK]) == 2
     assert "libosmesa6" in _one_line_error(capsys)
@@ -58,6 +59,16 @@ def test_no_gl_backend_is_one_line_naming_the_package(monkeypatch, capsys):
     assert main(["render", "--method", "scripted", "--task", TASK]) == 2
     err = _one_line_error(capsys)
     assert "MUJOCO_GL=egl" in err and "eglInitialize failed" in err and "libosmesa6" in err
+    # A MUJOCO_GL that fails (robosuite sets egl on import) gives way to one that works, with a note;
+    # unless PyOpenGL is imported already (MUJOCO_GL set before mujoco was): its platform is then fixed.
+    monkeypatch.setattr(render, "_library_present", lambda backend: backend == "osmesa")
+    monkeypatch.setattr(render, "_probe", lambda backend: (backend == "osmesa", "no EGL device"))
+    if "OpenGL" in sys.modules:
+        with pytest.raises(render.NoGLBackend, match="MUJOCO_GL=egl cannot render here"):
+            render.ensure_gl()
+    else:
+        assert render.ensure_gl() == "osmesa" and os.environ["MUJOCO_GL"] == "osmesa"
+        assert os.environ["PYOPENGL_PLATFORM"] == "osmesa" and "no EGL device" in capsys.readouterr().err
 
 
 def test_bad_arguments_exit_2(tmp_path, capsys):
@@ -74,7 +85,7 @@ def test_mujoco_gl_osmesa_does_not_crash_torch():
     # Mesa loaded before torch's triton segfaults at the first optimizer; the package imports triton first.
     pytest.importorskip("triton")
     code = "import reskill_bench, torch; torch.optim.Adam([torch.zeros(1, requires_grad=True)]); print('ok')"
-    r = subprocess.run([sys.executable, "-c", code], env={**os.environ, "MUJOCO_GL": "osmesa"},
+    r = subprocess.run([sys.executable, "-c", code], env={**os.environ, "MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "osmesa"},
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and r.stdout.strip() == "ok", (r.returncode, r.stderr[-500:])
 
