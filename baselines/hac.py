@@ -420,7 +420,8 @@ class HACAgent:
 
 class HAC(Method):
     name = "hac"
-    description = "Hierarchical Actor-Critic: 2 levels of goal-conditioned DDPG, hindsight actions/goals, subgoal testing"
+    description = ("Hierarchical Actor-Critic: 2 levels of goal-conditioned DDPG, hindsight actions/goals, "
+                   "subgoal testing")
     config_class = HACConfig
 
     def make_config(self, overrides=None, task=None) -> HACConfig:

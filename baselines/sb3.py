@@ -106,7 +106,8 @@ class SB3Agent:
         if self.kind == "sac":
             buf = self.model.replay_buffer
             n = buf.buffer_size if buf.full else buf.pos
-            state["log_ent_coef"] = self.model.log_ent_coef.detach().clone() if self.model.log_ent_coef is not None else None
+            ent = self.model.log_ent_coef
+            state["log_ent_coef"] = ent.detach().clone() if ent is not None else None
             state["buffer"] = {"pos": buf.pos, "full": buf.full, **{
                 k: torch.from_numpy(np.ascontiguousarray(getattr(buf, k)[:n])) for k in
                 ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")}}
@@ -212,7 +213,8 @@ class HERAgent(SB3Agent):
         buf = self.model.replay_buffer
         n = buf.buffer_size if buf.full else buf.pos
         t = lambda a: torch.from_numpy(np.ascontiguousarray(a[:n]))  # noqa: E731
-        state["log_ent_coef"] = self.model.log_ent_coef.detach().clone() if self.model.log_ent_coef is not None else None
+        ent = self.model.log_ent_coef
+        state["log_ent_coef"] = ent.detach().clone() if ent is not None else None
         state["her_buffer"] = {
             "pos": buf.pos, "full": buf.full, "current_ep_start": torch.from_numpy(buf._current_ep_start.copy()),
             "observations": {k: t(v) for k, v in buf.observations.items()},

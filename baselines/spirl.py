@@ -381,7 +381,8 @@ class SpirlAgent:
             p.requires_grad_(False)
         self.H, self.ds, self.dz, self.da = model.horizon, model.state_dim, model.z_dim, model.action_dim
         if self.env.action_space.shape != (self.da,):
-            raise ValueError(f"the skill model decodes {self.da}-d actions, the env takes {self.env.action_space.shape}")
+            raise ValueError(f"the skill model decodes {self.da}-d actions, "
+                             f"the env takes {self.env.action_space.shape}")
         torch.manual_seed(seed)  # network initialisation
         self.gen = torch.Generator().manual_seed(int(np.random.SeedSequence([seed, 0x5B1]).generate_state(1)[0]))
         self._eval_gen = torch.Generator().manual_seed(seed + 7)

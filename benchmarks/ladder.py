@@ -1,4 +1,6 @@
-"""The learnability ladder: does ReSkill, as implemented here, learn where it must? Writes ``results/ladder/ladder.json``.
+"""The learnability ladder: does each method, as implemented here, learn where it must?
+
+Writes ``results/ladder/ladder.json``.
 
 Each rung is a measured claim with a fixed target; a missed rung stays in the file as missed, with what was
 measured. The rungs:

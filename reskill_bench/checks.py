@@ -3,8 +3,8 @@ output paths, so a bad input is refused (one line, exit 2) before any work start
 
 Every numeric flag has a stated range, and its error names it: ``argument --seed: must be an integer in
 [0, 4294967295], got -1``. Integers are written as integers (``100000`` or ``100_000``; not ``1e5``, which
-is a float, as in the sweep spec's YAML); numbers are finite (no ``nan`` or ``inf``). Labels that become a path component (method labels, sweep names)
-are plain names: see :func:`check_label`.
+is a float, as in the sweep spec's YAML); numbers are finite (no ``nan`` or ``inf``). Labels that become a
+path component (method labels, sweep names) are plain names: see :func:`check_label`.
 """
 
 from __future__ import annotations

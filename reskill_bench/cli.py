@@ -18,7 +18,8 @@ from reskill_bench import __version__
 from reskill_bench.errors import UserError, os_error_line
 
 # Order here is the order `--help` lists the verbs in.
-COMMANDS = ["tasks", "methods", "collect", "export_minari", "train_skills", "skills_eval", "run", "sweep", "report", "render", "bench"]
+COMMANDS = ["tasks", "methods", "collect", "export_minari", "train_skills", "skills_eval", "run", "sweep", "report",
+            "render", "bench"]
 
 
 class OneLineParser(argparse.ArgumentParser):

@@ -57,7 +57,8 @@ def _build_trial(cfg: dict[str, Any]):
         if named:
             artifacts = named[0]
         else:
-            overrides = tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in artifacts.get("skill_overrides", []))
+            overrides = tuple((k, tuple(v) if isinstance(v, list) else v)
+                              for k, v in artifacts.get("skill_overrides", []))
             artifacts = ArtifactSettings(**{**artifacts, "skill_overrides": overrides})
     keys = ("task", "method", "seed", "env_steps", "eval_every", "eval_episodes")
     missing = [k for k in keys if k not in cfg]

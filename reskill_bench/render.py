@@ -330,7 +330,8 @@ def write_video(path: str | os.PathLike, clips: Sequence[EpisodeClip], fps: floa
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.partial{path.suffix}")
     try:
-        n = _write_gif(tmp, frames, durations) if path.suffix.lower() == ".gif" else _write_mp4(tmp, frames, durations, fps)
+        gif = path.suffix.lower() == ".gif"
+        n = _write_gif(tmp, frames, durations) if gif else _write_mp4(tmp, frames, durations, fps)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)

@@ -3,7 +3,6 @@ demonstrator; a model that ignores its skill does not."""
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 import torch
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from reskill_bench.baselines.hac import (HACConfig, auto_H, high_level_transitions, hindsight_goal_indices,
+from reskill_bench.baselines.hac import (auto_H, high_level_transitions, hindsight_goal_indices,
                                          low_level_transitions, penalty_transition)
 from reskill_bench.methods import get_method
 from reskill_bench.runner import TrialConfig, run_trial

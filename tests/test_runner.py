@@ -11,8 +11,6 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
-
 from reskill_bench.cli import main
 from reskill_bench.runner import TrialConfig, checkpoint_path, resolve_config, run_trial
 

@@ -50,7 +50,7 @@ def test_task_builds_with_plain_gym_make_and_passes_check_env(name):
     check_env(env.unwrapped, skip_render_check=True)
     # a full episode ends by truncation at the horizon, reporting is_success every step
     env.reset(seed=0)
-    for t in range(spec.horizon):
+    for _ in range(spec.horizon):
         obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
         assert isinstance(info["is_success"], bool)
         assert reward == float(info["is_success"])

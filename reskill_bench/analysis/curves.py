@@ -20,7 +20,6 @@ last one is NaN: a curve is never extrapolated.
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any

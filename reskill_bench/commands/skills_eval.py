@@ -180,7 +180,8 @@ def _print_human(r: dict[str, Any]) -> None:
     if f:
         print(f"  fidelity (oracle high level, {f['episodes']} episodes, last step / any step):")
         for name, x in [*f["per_demonstrator"].items(), ("pooled", f)]:
-            print(f"    {name:15s} oracle {100 * x['oracle_success']:5.1f} % / {100 * x['oracle_success_any_step']:5.1f} %"
+            print(f"    {name:15s} oracle {100 * x['oracle_success']:5.1f} % / "
+                  f"{100 * x['oracle_success_any_step']:5.1f} %"
                   f"  demonstrator {100 * x['demonstrator_success']:5.1f} %  ratio {x['ratio']:.2f} "
                   f"[95 % CI {x['ratio_ci'][0]:.2f}, {x['ratio_ci'][1]:.2f}]  action MSE {x['action_mse']:.4f}")
 

@@ -18,7 +18,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("tasks", help="list the registered tasks", epilog=EXAMPLES,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--json", action="store_true", help="print machine-readable JSON")
-    p.add_argument("--role", choices=["demonstration", "downstream", "control", "reference"], help="only tasks of this role")
+    p.add_argument("--role", choices=["demonstration", "downstream", "control", "reference"],
+                   help="only tasks of this role")
     p.add_argument("--suite", help="only tasks of this suite")
     p.set_defaults(func=run)
 

@@ -105,9 +105,8 @@ def _velocity_dims(metadata: dict[str, Any]) -> tuple[int, ...]:
 def build_skill_model(dataset_path: str | os.PathLike, config: SkillConfig, *, model: str = "reskill",
                       store=None, progress: bool = True) -> tuple[Path, bool]:
     """The skill-model artifact for (dataset content, config): ``(directory, trained_now)``."""
-    from reskill_bench.store import ArtifactStore
-
     from reskill_bench.data.dataset import resolve_dataset_path
+    from reskill_bench.store import ArtifactStore
 
     store = store or ArtifactStore()
     dataset_path = resolve_dataset_path(dataset_path)

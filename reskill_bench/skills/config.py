@@ -83,7 +83,8 @@ class SkillConfig:
         for f in ("lr", "flow_lr"):
             if getattr(self, f) <= 0:
                 problems.append(f"{f} must be > 0")
-        if any(d < 0 for d in self.decoder_drop_dims) or len(set(self.decoder_drop_dims)) != len(self.decoder_drop_dims):
+        drop = self.decoder_drop_dims
+        if any(d < 0 for d in drop) or len(set(drop)) != len(drop):
             problems.append("decoder_drop_dims must be distinct indices >= 0")
         if any(h < 1 for h in (*self.encoder_mlp, *self.decoder_hidden, *self.flow_hidden)):
             problems.append("hidden layer sizes must be >= 1")

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import numpy as np
 import mujoco
+import numpy as np
 
 from reskill_bench.tasks.fetch import scene
 from reskill_bench.tasks.fetch.env import FetchTaskEnv
