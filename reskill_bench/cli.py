@@ -51,6 +51,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _quiet_writer_threads() -> None:
+    """A TensorBoard writer's background thread that fails to write (a full disk) would print its own
+    traceback; the writer raises the same error in the main thread at its next call, which reports it as
+    one line, so the thread's copy is not printed."""
+    import threading
+
+    default = threading.excepthook
+
+    def hook(args: threading.ExceptHookArgs) -> None:
+        if issubclass(args.exc_type, OSError) and type(args.thread).__module__.startswith("tensorboard"):
+            return
+        default(args)
+
+    threading.excepthook = hook
+
+
 def _keep_caches_in_ours() -> None:
     """Torch's compiler cache (``torchinductor_<user>``, made in $TMPDIR as soon as an optimizer is built)
     goes under the harness's cache root unless the user placed it: nothing is written outside --out and the
@@ -81,6 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     prog = f"reskill-bench {args.command}"
     try:
         _keep_caches_in_ours()
+        _quiet_writer_threads()
         return int(args.func(args) or 0)
     except UserError as exc:
         print(f"{prog}: error: {_one_line(exc) or type(exc).__name__}", file=sys.stderr)

@@ -255,6 +255,8 @@ def run_trial(trial: TrialConfig, out_dir: str | os.PathLike, *, store=None, cac
         raise
     except Exception as exc:
         _record_failed(run, exc, resolved["hash"])
+        if isinstance(exc, OSError) and exc.filename is None:
+            exc.filename = str(run.path)  # TensorBoard's writes fail without naming their file
         raise
     prov["ended"] = _now()
     atomic_write_json(run.provenance, prov)
@@ -365,6 +367,7 @@ def _train(trial, task, method, config, resolved, run: RunDir, store, cache_dir,
         if n_evals % trial.checkpoint_every == 0 or steps >= total:
             save_checkpoint()
     bar.close()
+    writer.flush()  # raises a write error of TensorBoard's background thread (close() would drop it)
     writer.close()
     last = rows[-1]
     summary = {

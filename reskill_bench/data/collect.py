@@ -31,6 +31,7 @@ aimed at the same destination is refused with a clear message.
 from __future__ import annotations
 
 import fcntl
+import io
 import math
 import multiprocessing as mp
 import os
@@ -47,6 +48,7 @@ import numpy as np
 from reskill_bench import __version__
 from reskill_bench.data.dataset import DATA_FILE, Episode, read_metadata, write_dataset
 from reskill_bench.errors import UserError
+from reskill_bench.io import atomic_write_bytes
 from reskill_bench.store import ArtifactStore, canonical_json
 
 #: episodes of this many steps or fewer are dropped (docs/tasks.md)
@@ -178,13 +180,9 @@ def _run_chunk(job: tuple[dict, str, int, int]) -> tuple[int, int, float]:
                  "truncations", "success", "phase"):
         parts = [getattr(k[2], name) for k in kept]
         arrays[name] = np.concatenate(parts) if parts else np.zeros((0,))
-    path = _chunk_path(Path(partial), c)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "wb") as f:
-        np.savez(f, **arrays)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    buf = io.BytesIO()  # in memory first: a full disk then fails in one atomic write, no torn zip left
+    np.savez(buf, **arrays)
+    atomic_write_bytes(_chunk_path(Path(partial), c), buf.getvalue())
     return c, len(kept), time.process_time() - cpu0
 
 

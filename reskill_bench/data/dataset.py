@@ -101,9 +101,29 @@ class Dataset:
         return float(np.mean([e.succeeded for e in self.episodes])) if self.episodes else 0.0
 
 
+def _check_room(path: Path, episodes: list[Episode]) -> None:
+    """Refuse (``OSError`` ENOSPC, naming ``path``) a dataset the disk has no room for, before writing it:
+    HDF5 fails late on a full disk, at close, and h5py may then crash the process instead of raising.
+    The estimate is the arrays' bytes plus 8 KB of HDF5 metadata per episode (measured: about 6.3 KB)."""
+    import errno
+    import shutil
+
+    need = 65536 + sum(8192 + sum(getattr(ep, name).nbytes for name in ("observation", "achieved_goal",
+                       "desired_goal", "actions", "rewards", "terminations", "truncations", "success", "phase"))
+                       for ep in episodes)
+    try:
+        free = shutil.disk_usage(path.parent).free
+    except OSError:
+        return  # the write itself will say what is wrong
+    if free < need:
+        raise OSError(errno.ENOSPC, f"No space left on device (the dataset needs about {need / 1e6:.1f} MB, "
+                                    f"{free / 1e6:.1f} MB are free)", str(path))
+
+
 def write_dataset(path: str | os.PathLike, episodes: list[Episode], metadata: dict[str, Any]) -> Path:
     """Write ``episodes`` and ``metadata`` to ``path`` atomically (temp file, fsync, ``os.replace``)."""
     path = Path(path)
+    _check_room(path, episodes)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
         with h5py.File(tmp, "w") as f:
