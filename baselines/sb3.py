@@ -168,6 +168,14 @@ class SB3PPO(Method):
     description = "PPO from scratch on atomic actions (Stable-Baselines3), obs = observation ++ goal"
     config_class = PPOConfig
 
+    def check_config(self, config: PPOConfig, task=None) -> None:
+        from reskill_bench.errors import UserError
+
+        super().check_config(config, task)
+        for name in ("n_steps", "batch_size"):  # SB3 asserts both (a minibatch needs two samples)
+            if getattr(config, name) < 2:
+                raise UserError(f"method {self.name}: setting {name} must be >= 2, got {getattr(config, name)}")
+
     def build_agent(self, task, config: PPOConfig, seed, artifacts, env_fn):
         kw = asdict(config)
         arch = kw.pop("net_arch")
@@ -260,13 +268,18 @@ class SB3SACHER(Method):
     description = "SAC + hindsight experience replay (SB3 HerReplayBuffer) on the goal-env dict observation"
     config_class = SACHERConfig
 
-    def check_config(self, config: SACHERConfig) -> None:
+    def check_config(self, config: SACHERConfig, task=None) -> None:
         from reskill_bench.errors import unknown_name
 
-        super().check_config(config)
+        super().check_config(config, task)
         if config.goal_selection_strategy not in ("future", "final", "episode"):
             raise unknown_name("goal_selection_strategy", config.goal_selection_strategy,
                                ("future", "final", "episode"))
+        if task is not None and config.learning_starts < task.horizon:  # HER samples from finished episodes
+            from reskill_bench.errors import UserError
+
+            raise UserError(f"method {self.name}: setting learning_starts must be >= the task's horizon "
+                            f"({task.horizon}): HER relabels finished episodes; got {config.learning_starts}")
 
     def build_agent(self, task, config: SACHERConfig, seed, artifacts, env_fn):
         from stable_baselines3 import HerReplayBuffer

@@ -59,7 +59,9 @@ class Scripted(Method):
     config_class = ScriptedConfig
     evaluation_only = True
 
-    def build_agent(self, task, config: ScriptedConfig, seed, artifacts, env_fn):
+    @staticmethod
+    def controller(task, config: ScriptedConfig) -> str:
+        """The demonstrator that runs on ``task`` (a UserError if there is none by that name)."""
         controller = config.controller
         if controller == "auto":
             if not task.demonstrators:
@@ -67,4 +69,12 @@ class Scripted(Method):
             controller = task.demonstrators[0]
         if controller not in list_demonstrators():
             raise unknown_name("controller", controller, list_demonstrators())
-        return ScriptedAgent(controller, config.noise, seed)
+        return controller
+
+    def check_config(self, config: ScriptedConfig, task=None) -> None:
+        super().check_config(config, task)
+        if task is not None:
+            self.controller(task, config)
+
+    def build_agent(self, task, config: ScriptedConfig, seed, artifacts, env_fn):
+        return ScriptedAgent(self.controller(task, config), config.noise, seed)

@@ -602,6 +602,23 @@ def more_cases() -> list[dict]:
             "report-reps-neg": ["report", "nope", "--reps", "-1"],
         }.items()
     ]
+    # A third round, from probing every flat method's numeric settings at 0, 1, -1 and 2 by building it.
+    out += [
+        {"id": "run3-ppo-batch-1", "argv": RUN + ["--set", "batch_size=1"]},
+        {"id": "run3-ppo-nsteps-1", "argv": RUN + ["--set", "n_steps=1"]},
+        {"id": "run3-scripted-no-demos", "argv": ["run", "--method", "scripted", "--task", "fetch-reach-stock"]},
+        {"id": "sweep3-ppo-batch-1", "files": {"s.yaml": methods("{ppo: {set: {batch_size: 1}}}")}, "argv": SWEEP},
+        {
+            "id": "sweep3-scripted-no-demos",
+            "argv": SWEEP,
+            "files": {"s.yaml": spec(tasks="tasks: [fetch-reach-stock]", methods="methods: {scripted: {}}")},
+        },
+        {
+            "id": "sweep3-her-starts",
+            "files": {"s.yaml": methods("{sac-her: {set: {learning_starts: 10}}}")},
+            "argv": SWEEP,
+        },
+    ]
     return out
 
 

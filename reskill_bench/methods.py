@@ -136,9 +136,10 @@ class Method:
         values.update(overrides)
         return validate_settings(self.name, self.config_class, values)
 
-    def check_config(self, config: Any) -> None:
-        """Refuse a resolved config no run can use, before any work starts (default: the generic rules of
-        :func:`check_config_values`). A method with constraints of its own extends this."""
+    def check_config(self, config: Any, task: TaskSpec | None = None) -> None:
+        """Refuse a resolved config no run can use on ``task``, before any work starts (a sweep calls it for
+        every trial before Ray starts). Default: the generic rules of :func:`check_config_values`; a method
+        with constraints of its own (a learner's limits, what it needs of the task) extends this."""
         check_config_values(f"method {self.name}", config)
 
     def artifacts(self, task: TaskSpec, config: Any, settings: ArtifactSettings) -> dict[str, ArtifactSpec]:

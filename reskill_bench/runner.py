@@ -89,7 +89,7 @@ def resolve_config(trial: TrialConfig) -> tuple[TaskSpec, Method, Any, dict[str,
     task = get_task(trial.task)
     method = get_method(trial.method)
     config = method.make_config(trial.settings, task=task.name)
-    method.check_config(config)
+    method.check_config(config, task)
     resolved = {
         "task": task.name, "method": trial.method, "method_class": f"{type(method).__module__}:{type(method).__name__}",
         "seed": trial.seed, "env_steps": trial.env_steps, "eval_every": trial.eval_every,
