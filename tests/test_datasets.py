@@ -133,11 +133,21 @@ def _wait_for_chunk(partial: Path, proc: subprocess.Popen, timeout: float = 120.
         time.sleep(0.05)
 
 
+@pytest.fixture(scope="module")
+def reference_long(tmp_path_factory) -> Path:
+    """96 episodes with two workers: long enough that an interruption after the first chunk lands mid-run."""
+    out = tmp_path_factory.mktemp("ref-long") / "ref.hdf5"
+    collect_dataset(TASK, 96, seed=3, workers=2, out=out, progress=False)
+    return out
+
+
 @pytest.mark.parametrize("how", ["kill -9", "ctrl-c"])
-def test_interrupted_collection_leaves_no_dataset_and_resumes(how, reference, tmp_path):
+def test_interrupted_collection_leaves_no_dataset_and_resumes(how, reference_long, tmp_path):
     out = tmp_path / "int.hdf5"
     partial = Path(f"{out}.partial")
-    proc = _cli("collect", TASK, "--episodes", "24", "--seed", "3", "--workers", "2", "--out", str(out))
+    # One worker, 96 episodes: the signal arrives while most chunks are still to do (24 episodes on two
+    # workers could finish between the first chunk's appearance and the signal on a loaded machine).
+    proc = _cli("collect", TASK, "--episodes", "96", "--seed", "3", "--workers", "1", "--out", str(out))
     _wait_for_chunk(partial, proc)
     if how == "kill -9":
         proc.kill()
@@ -154,10 +164,10 @@ def test_interrupted_collection_leaves_no_dataset_and_resumes(how, reference, tm
     # Another collection aimed at the same file is refused, the partial one untouched.
     assert main(["collect", TASK, "--episodes", "30", "--seed", "3", "--out", str(out), "--no-progress"]) == 2
     # The same command resumes it and gives exactly the uninterrupted dataset.
-    assert main(["collect", TASK, "--episodes", "24", "--seed", "3", "--workers", "2", "--out", str(out),
+    assert main(["collect", TASK, "--episodes", "96", "--seed", "3", "--workers", "2", "--out", str(out),
                  "--no-progress"]) == 0
     assert not partial.exists()
-    _same_episodes(load_dataset(reference), load_dataset(out))
+    _same_episodes(load_dataset(reference_long), load_dataset(out))
 
 
 def test_store_reuse_and_layout(tmp_path, monkeypatch, capsys):
