@@ -119,10 +119,16 @@ def test_short_episodes_are_dropped(tmp_path, monkeypatch):
     assert ds.metadata["attempts"] == 5 + ds.metadata["episodes_dropped"]
 
 
+def _default_sigint() -> None:
+    # A child inherits an ignored SIGINT (and Python then installs no KeyboardInterrupt handler): earlier
+    # tests in the same pytest process can leave it ignored, so give the CLI the disposition a shell gives.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _cli(*args: str, env_extra: dict | None = None) -> subprocess.Popen:
     env = {**os.environ, "PYTHONWARNINGS": "ignore", **(env_extra or {})}
     return subprocess.Popen([sys.executable, "-m", "reskill_bench.cli", *args], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
 
 
 def _wait_for_chunk(partial: Path, proc: subprocess.Popen, timeout: float = 120.0) -> None:
@@ -145,8 +151,7 @@ def reference_long(tmp_path_factory) -> Path:
 def test_interrupted_collection_leaves_no_dataset_and_resumes(how, reference_long, tmp_path):
     out = tmp_path / "int.hdf5"
     partial = Path(f"{out}.partial")
-    # One worker, 96 episodes: the signal arrives while most chunks are still to do (24 episodes on two
-    # workers could finish between the first chunk's appearance and the signal on a loaded machine).
+    # One worker, 96 episodes: the signal arrives while most chunks are still to do.
     proc = _cli("collect", TASK, "--episodes", "96", "--seed", "3", "--workers", "1", "--out", str(out))
     _wait_for_chunk(partial, proc)
     if how == "kill -9":
