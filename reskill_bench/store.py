@@ -219,7 +219,7 @@ class ArtifactStore:
             for p in d.iterdir():
                 if p.name.startswith(".") and ".tmp-" in p.name:
                     pid = _tmp_pid(p.name)
-                    alive = pid is not None and _pid_alive(pid)
+                    alive = pid is not None and pid_alive(pid)
                     if not alive and time.time() - p.stat().st_mtime >= older_than_s:
                         shutil.rmtree(p, ignore_errors=True)
                         removed.append(p)
@@ -267,11 +267,11 @@ def is_stale_tmp(p: Path, now: float | None = None) -> bool:
     if pid is None:
         return False
     if host == _host():
-        return not _pid_alive(pid)
-    return host is None and age >= 24 * 3600.0 and not _pid_alive(pid)
+        return not pid_alive(pid)
+    return host is None and age >= 24 * 3600.0 and not pid_alive(pid)
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
     """Whether process ``pid`` exists on this host (one of another user's counts)."""
     if pid <= 0:
         return False

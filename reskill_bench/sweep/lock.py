@@ -26,24 +26,13 @@ from typing import Any
 
 from reskill_bench.errors import UserError
 from reskill_bench.io import current_umask
+from reskill_bench.store import pid_alive
 
 LOCK_NAME = ".sweep.lock"
 
 
 def _me() -> dict[str, Any]:
     return {"pid": os.getpid(), "host": socket.gethostname(), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
-
-
-def _alive(pid: int) -> bool:
-    if pid <= 0:
-        return False
-    try:
-        os.kill(pid, 0)
-    except PermissionError:
-        return True
-    except (ProcessLookupError, OverflowError):
-        return False
-    return True
 
 
 def read_lock(path: Path) -> dict[str, Any] | None:
@@ -60,7 +49,7 @@ def read_lock(path: Path) -> dict[str, Any] | None:
 def _is_stale(holder: dict[str, Any]) -> bool:
     pid = holder.get("pid")
     return (holder.get("host") == socket.gethostname() and isinstance(pid, int) and not isinstance(pid, bool)
-            and pid != os.getpid() and not _alive(pid))
+            and pid != os.getpid() and not pid_alive(pid))
 
 
 def _holder_text(holder: dict[str, Any]) -> str:
