@@ -1,0 +1,43 @@
+"""Every committed run must still resolve to the hash it was recorded under.
+
+A trial's hash names its run and checkpoint: a sweep skips a complete trial only when the hash the current
+code resolves equals the one in ``config.json``. A refactor that moves a method class or renames a config
+field silently changes hashes, and every committed result would then conflict with, or be re-run by, the
+sweep that should resume it. This test re-resolves each committed ``config.json`` with today's code.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from reskill_bench.methods import ArtifactSettings
+from reskill_bench.runner import TrialConfig, resolve_config
+
+RESULTS = Path(__file__).resolve().parent.parent / "results"
+CONFIGS = sorted(p for p in RESULTS.rglob("config.json") if (p.parent / "summary.json").exists())
+
+
+def _artifacts(recorded: dict) -> ArtifactSettings:
+    values = dict(recorded)
+    values["skill_overrides"] = tuple((k, tuple(v) if isinstance(v, list) else v)
+                                      for k, v in values.get("skill_overrides", ()))
+    return ArtifactSettings(**values)
+
+
+def test_results_exist():
+    assert CONFIGS, f"no committed runs under {RESULTS}"
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=lambda p: str(p.parent.relative_to(RESULTS)))
+def test_committed_run_resolves_to_its_hash(path: Path):
+    recorded = json.loads(path.read_text())
+    trial = TrialConfig(task=recorded["task"], method=recorded["method"], seed=recorded["seed"],
+                        env_steps=recorded["env_steps"], eval_every=recorded["eval_every"],
+                        eval_episodes=recorded["eval_episodes"], settings=recorded["settings"],
+                        artifacts=_artifacts(recorded["artifacts"]))
+    *_, resolved = resolve_config(trial)
+    assert json.loads(json.dumps(resolved["method_config"])) == recorded["method_config"]
+    assert resolved["hash"] == recorded["hash"]
