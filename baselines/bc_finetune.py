@@ -49,7 +49,8 @@ from torch import nn
 
 from reskill_bench.baselines.sb3 import PPOConfig, SACConfig, SB3Agent
 from reskill_bench.errors import UserError, close_matches, unknown_name
-from reskill_bench.methods import ArtifactSettings, ArtifactSpec, Method, check_setting_names, validate_settings
+from reskill_bench.methods import ArtifactSettings, ArtifactSpec, Method
+from reskill_bench.settings import check_setting_names, validate_settings
 
 KIND = "bc-policy"
 #: bump when the BC recipe's output changes for the same parameters

@@ -26,9 +26,11 @@ def main() -> None:
 
     import torch
 
-    from reskill_bench.agents.reskill import get_reskill_config, make_reskill_agent
+    from reskill_bench.reskill.agent import make_reskill_agent
+    from reskill_bench.reskill.config import get_reskill_config
     from reskill_bench.bench.agent_speed import compare_agent_speed
-    from reskill_bench.skills.config import get_config, parse_overrides
+    from reskill_bench.settings import parse_settings
+    from reskill_bench.skills.config import get_config
     from reskill_bench.skills.model import SkillModel
     from reskill_bench.tasks import get_task
 
@@ -36,7 +38,7 @@ def main() -> None:
     task = get_task(args.task)
     torch.manual_seed(0)
     model = SkillModel(get_config(args.preset), task.skill_state_dim, task.action_dim)
-    cfg = get_reskill_config(args.preset, task=task.name, overrides=parse_overrides(args.overrides))
+    cfg = get_reskill_config(args.preset, task=task.name, overrides=parse_settings(args.overrides))
     agent = make_reskill_agent(task.make, model, cfg, seed=0)
     res = compare_agent_speed(agent, task.make, steps=cfg.rollout_steps, rounds=args.rounds)
     print(f"{task.name} {args.preset} {args.overrides}: rounds of {cfg.rollout_steps} env steps")

@@ -110,7 +110,7 @@ def rung_control() -> dict[str, Any]:
 
 
 def rung_slippery() -> dict[str, Any]:
-    from reskill_bench.agents.reskill import PAPER
+    from reskill_bench.reskill.config import PAPER
 
     info, runs = _runs(SWEEPS[3])
     full, nores = _final(runs, "reskill"), _final(runs, "reskill-no-residual")

@@ -26,7 +26,7 @@ import time
 import gymnasium as gym
 import torch
 
-from reskill_bench.commands.run import parse_settings
+from reskill_bench.settings import parse_settings
 from reskill_bench.methods import get_method
 from reskill_bench.runner import evaluate, seed_everything
 

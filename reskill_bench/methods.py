@@ -18,15 +18,14 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
-import pydantic
-
-from reskill_bench.errors import UserError, close_matches, unknown_name
+from reskill_bench.errors import UserError, unknown_name
+from reskill_bench.settings import apply_settings
 
 if TYPE_CHECKING:
     import gymnasium as gym
@@ -127,14 +126,12 @@ class Method:
         """
         overrides = dict(overrides or {})
         preset = overrides.pop("preset", None)
-        values: dict[str, Any] = {}
+        base: Mapping[str, Any] = {}
         if preset is not None:
             if preset not in self.presets:
                 raise unknown_name(f"preset of method {self.name}", str(preset), self.presets)
-            values.update(self.presets[preset])
-        check_setting_names(self.name, overrides, {f.name for f in dataclasses.fields(self.config_class)})
-        values.update(overrides)
-        return validate_settings(self.name, self.config_class, values)
+            base = self.presets[preset]
+        return apply_settings(self.name, self.config_class, overrides, base=base)
 
     def check_config(self, config: Any, task: TaskSpec | None = None) -> None:
         """Refuse a resolved config no run can use on ``task``, before any work starts (a sweep calls it for
@@ -227,53 +224,6 @@ def check_config_values(owner: str, config: Any, prefix: str = "") -> None:
             problem = _number_problem(f.name, item)
             if problem:
                 raise UserError(f"{owner}: setting {path} {problem}")
-
-
-def _accepts_bool(hint: Any) -> bool:
-    import typing
-
-    if hint is bool or hint is Any:
-        return True
-    return any(_accepts_bool(a) for a in typing.get_args(hint))
-
-
-def refuse_booleans(method: str, config_class: type, values: Mapping[str, Any]) -> None:
-    """A boolean for a numeric setting is a mistake (pydantic would read ``true`` as 1): a UserError."""
-    import typing
-
-    try:
-        hints = typing.get_type_hints(config_class)
-    except Exception:  # noqa: BLE001  (unresolvable annotations: nothing to check against)
-        return
-    for key, value in values.items():
-        hint = hints.get(key)
-        seq = value if isinstance(value, (list, tuple)) else [value]
-        if hint is not None and not _accepts_bool(hint) and any(isinstance(v, bool) for v in seq):
-            raise UserError(f"method {method}: setting {key} expects {getattr(hint, '__name__', hint)}, "
-                            f"got a boolean ({value!r})")
-
-
-def check_setting_names(method: str, keys: Iterable[str], allowed: Iterable[str], also: str = "") -> None:
-    """A UserError naming the first of ``keys`` that is not an ``allowed`` setting, with close matches;
-    ``also`` is appended to the listed settings (e.g. ", sac.<field>")."""
-    allowed = set(allowed)
-    for key in keys:
-        if key not in allowed:
-            hint = close_matches(key, allowed)
-            raise UserError(f"method {method} has no setting {key!r}"
-                            + (f"; did you mean {', '.join(map(repr, hint))}?" if hint else "")
-                            + f" (settings: {', '.join(sorted(allowed))}{also})")
-
-
-def validate_settings(method: str, config_class: type, values: Mapping[str, Any]) -> Any:
-    """``values`` validated and coerced into ``config_class`` (a dataclass); a bad value is one UserError line."""
-    refuse_booleans(method, config_class, values)
-    try:
-        return pydantic.TypeAdapter(config_class).validate_python(dict(values))
-    except pydantic.ValidationError as exc:
-        err = exc.errors()[0]
-        loc = ".".join(str(p) for p in err["loc"])
-        raise UserError(f"method {method}: setting {loc}: {err['msg']}") from None
 
 
 @dataclass(frozen=True)

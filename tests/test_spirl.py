@@ -8,7 +8,8 @@ import io
 import pytest
 import torch
 
-from reskill_bench.baselines.spirl import SpirlAgent, gaussian_kl, load_spirl_model
+from reskill_bench.baselines.spirl import SpirlAgent
+from reskill_bench.baselines.spirl_model import gaussian_kl, load_spirl_model
 from reskill_bench.methods import ArtifactSettings, get_method
 from reskill_bench.runner import TrialConfig, run_trial
 from reskill_bench.store import ArtifactStore

@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     if args.run_dir:
         policy = policies.policy_from_run(args.run_dir)
     else:
-        from reskill_bench.commands.run import parse_settings
+        from reskill_bench.settings import parse_settings
 
         policy = policies.policy_for_method(args.method, args.task, parse_settings(args.set))
     if policy.note:

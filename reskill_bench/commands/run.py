@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
 
-import yaml
 
 from reskill_bench.checks import MAX_STEPS, MAX_THREADS, check_output_dir, int_range, nonempty, seed_type
 from reskill_bench.errors import UserError
+from reskill_bench.settings import parse_settings
 
 EXAMPLES = """examples:
   reskill-bench run --method reskill --task fetch-slippery-push --steps 5000 --artifacts small
@@ -21,23 +20,6 @@ Restarting a killed run with the same arguments resumes it from its last checkpo
 not run again. --artifacts small builds tiny datasets and skill models so a fresh clone runs the chain in
 minutes (results from it are for checking the pipeline, not for tables).
 """
-
-
-def parse_settings(pairs: list[str] | None) -> dict[str, Any]:
-    """``key=value`` pairs; values are parsed as YAML scalars (``3``, ``1e-4``, ``false``, ``none`` -> "none")."""
-    out: dict[str, Any] = {}
-    for pair in pairs or []:
-        key, sep, value = pair.partition("=")
-        if not sep or not key.strip():
-            raise UserError(f"--set expects key=value, got {pair!r}")
-        if key.strip() in out:
-            raise UserError(f"--set {key.strip()} is given twice")
-        try:
-            parsed = yaml.safe_load(value) if value else ""
-        except yaml.YAMLError:
-            parsed = value
-        out[key.strip()] = parsed
-    return out
 
 
 def register(subparsers) -> None:

@@ -50,7 +50,8 @@ def run(args: argparse.Namespace) -> int:
 
     from reskill_bench.io import read_json
     from reskill_bench.skills.build import MODEL_FILE, build_skill_model
-    from reskill_bench.skills.config import get_config, parse_overrides
+    from reskill_bench.settings import parse_settings
+    from reskill_bench.skills.config import get_config
     from reskill_bench.store import ArtifactStore, default_root
 
     if args.model not in MODELS:
@@ -59,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     twice = next((k for i, k in enumerate(keys) if k in keys[:i]), None)
     if twice is not None:
         raise UserError(f"--set {twice} is given twice")
-    config = get_config(args.config, parse_overrides(args.overrides))
+    config = get_config(args.config, parse_settings(args.overrides))
     check_config_values(f"skill config {config.name}", config)
     dataset = Path(args.dataset).expanduser()
     if not dataset.exists():

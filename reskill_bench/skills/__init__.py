@@ -8,14 +8,14 @@ Public API (used by the RL agents)::
     meaningful(object_positions)            # the meaningful-skill test (docs/methods.md)
 """
 
-from reskill_bench.skills.config import CONFIGS, PAPER, RELEASED, SkillConfig, get_config, parse_overrides
+from reskill_bench.skills.config import CONFIGS, PAPER, RELEASED, SkillConfig, get_config
 from reskill_bench.skills.meaningful import (DEFAULT_THRESHOLD, bootstrap_ci, displacement, meaningful,
                                              run_skill_analysis)
 from reskill_bench.skills.model import SkillModel, load_skill_model, read_checkpoint, save_skill_model
 from reskill_bench.skills.train import evaluate, train_skill_model
 
 __all__ = [
-    "CONFIGS", "PAPER", "RELEASED", "SkillConfig", "get_config", "parse_overrides",
+    "CONFIGS", "PAPER", "RELEASED", "SkillConfig", "get_config",
     "DEFAULT_THRESHOLD", "bootstrap_ci", "displacement", "meaningful", "run_skill_analysis",
     "SkillModel", "load_skill_model", "read_checkpoint", "save_skill_model",
     "evaluate", "train_skill_model",

@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from collections.abc import Mapping
 from typing import Any
 
-from reskill_bench.errors import UserError, close_matches
+from reskill_bench.errors import UserError, unknown_name
+from reskill_bench.settings import apply_settings
 
 
 @dataclass(frozen=True)
@@ -125,53 +127,11 @@ RELEASED = SkillConfig(
 CONFIGS: dict[str, SkillConfig] = {c.name: c for c in (PAPER, RELEASED)}
 
 
-def _parse_value(key: str, text: str, current: Any) -> Any:
-    try:
-        if isinstance(current, bool):
-            low = text.strip().lower()
-            if low in ("1", "true", "yes", "on"):
-                return True
-            if low in ("0", "false", "no", "off"):
-                return False
-            raise ValueError
-        if isinstance(current, int):
-            return int(text)
-        if isinstance(current, float):
-            return float(text)
-        if isinstance(current, tuple):
-            return tuple(int(p) for p in text.replace("x", ",").split(",") if p.strip())
-        return text
-    except ValueError:
-        kind = "a list of ints like 128,64" if isinstance(current, tuple) else type(current).__name__
-        raise UserError(f"--set {key}={text}: expected {kind}") from None
-
-
-def parse_overrides(pairs: list[str] | None) -> dict[str, str]:
-    """``["beta=1e-3", "epochs=5"]`` -> ``{"beta": "1e-3", "epochs": "5"}``; malformed pairs are UserErrors."""
-    out: dict[str, str] = {}
-    for pair in pairs or []:
-        key, sep, value = pair.partition("=")
-        if not sep or not key.strip():
-            raise UserError(f"--set {pair!r}: expected key=value")
-        out[key.strip()] = value.strip()
-    return out
-
-
-def get_config(name: str = "paper", overrides: dict[str, str] | None = None) -> SkillConfig:
-    """A named configuration with ``key=value`` string overrides applied (types follow the fields)."""
+def get_config(name: str = "paper", overrides: Mapping[str, Any] | None = None) -> SkillConfig:
+    """A named configuration with ``key=value`` overrides applied (:func:`reskill_bench.settings.apply_settings`)."""
     if name not in CONFIGS:
-        from reskill_bench.errors import unknown_name
-
         raise unknown_name("skill config", name, CONFIGS)
     base = CONFIGS[name]
     if not overrides:
         return base
-    fields = {f.name for f in dataclasses.fields(SkillConfig)} - {"name"}
-    changes: dict[str, Any] = {}
-    for key, text in overrides.items():
-        if key not in fields:
-            hint = close_matches(key, fields)
-            extra = f"; did you mean {', '.join(repr(h) for h in hint)}?" if hint else ""
-            raise UserError(f"--set {key}: unknown skill config field{extra} (known: {', '.join(sorted(fields))})")
-        changes[key] = _parse_value(key, text, getattr(base, key))
-    return dataclasses.replace(base, **changes)
+    return apply_settings("reskill (skill model)", SkillConfig, overrides, base=base, frozen=("name",))

@@ -20,6 +20,7 @@ import torch
 import zuko
 from torch import Tensor, nn
 
+from reskill_bench.agents.nets import mlp as _mlp
 from reskill_bench.errors import UserError
 from reskill_bench.io import atomic_torch_save
 from reskill_bench.skills.config import SkillConfig
@@ -28,18 +29,6 @@ CHECKPOINT_FORMAT = "reskill-bench/skill-model"
 CHECKPOINT_VERSION = 1
 _LOG_STD_RANGE = (-10.0, 4.0)  # keeps exp(log_std) finite when beta is tiny and the posterior collapses
 _MIN_STD = 1e-4  # state dims whose spread is below this are constant in the data: shift them, do not scale
-
-
-def _mlp(sizes: list[int], activation: str = "relu", batchnorm: bool = False) -> nn.Sequential:
-    """Linear layers of ``sizes`` with an activation (and optionally BatchNorm) between them, none after."""
-    layers: list[nn.Module] = []
-    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
-        layers.append(nn.Linear(a, b))
-        if i < len(sizes) - 2:
-            if batchnorm:
-                layers.append(nn.BatchNorm1d(b))
-            layers.append(nn.LeakyReLU(0.01) if activation == "leaky_relu" else nn.ReLU())
-    return nn.Sequential(*layers)
 
 
 class SkillModel(nn.Module):

@@ -1,4 +1,11 @@
-"""ReSkill and its ablations as methods of the harness.
+"""ReSkill (Rana et al., CoRL 2022) and its ablations: the method, its agent, skill model and measures.
+
+The package: :mod:`~reskill_bench.reskill.config` (the agent's settings and presets),
+:mod:`~reskill_bench.reskill.agent` (high-level PPO through the flow prior + residual PPO),
+:mod:`~reskill_bench.reskill.skill_config`, :mod:`~reskill_bench.reskill.model`,
+:mod:`~reskill_bench.reskill.train` and :mod:`~reskill_bench.reskill.build` (the skill model: beta-VAE plus
+RealNVP prior, and its artifact), :mod:`~reskill_bench.reskill.meaningful` and
+:mod:`~reskill_bench.reskill.fidelity` (what the skills do). This module holds the methods themselves.
 
 The method glues the three offline/online pieces together through the artifact store:
 
@@ -18,9 +25,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from reskill_bench.agents.reskill import METHOD_OVERRIDES, ReSkillConfig, get_reskill_config, make_reskill_agent
-from reskill_bench.errors import UserError
+from reskill_bench.errors import UserError, unknown_name
 from reskill_bench.methods import ArtifactSettings, ArtifactSpec, Method
+from reskill_bench.reskill.config import METHOD_OVERRIDES, ReSkillConfig, get_reskill_config
 from reskill_bench.skills.config import SkillConfig, get_config
 
 
@@ -39,20 +46,21 @@ class ReSkill(Method):
     requires = ("dataset", "skill-model")
     presets = {"paper": {}, "released": {}}
     #: agent overrides that define this method (the ablations set them)
-    fixed: Mapping[str, str] = METHOD_OVERRIDES["reskill"]
+    fixed: Mapping[str, Any] = METHOD_OVERRIDES["reskill"]
 
     def make_config(self, overrides: Mapping[str, Any] | None = None, task: str | None = None) -> ReSkillTrialConfig:
         overrides = dict(overrides or {})
         preset = str(overrides.pop("preset", "paper"))
         if preset not in self.presets:
-            from reskill_bench.errors import unknown_name
-
             raise unknown_name(f"preset of method {self.name}", preset, self.presets)
-        skill_over = {k.split(".", 1)[1]: _text(v) for k, v in overrides.items() if k.startswith("skills.")}
-        agent_over = {k: _text(v) for k, v in overrides.items() if not k.startswith("skills.")}
+        skill_over = {k.split(".", 1)[1]: v for k, v in overrides.items() if k.startswith("skills.")}
+        agent_over = {k: v for k, v in overrides.items() if not k.startswith("skills.")}
         for key, value in self.fixed.items():
-            if key in agent_over and agent_over[key] != value:
-                raise UserError(f"method {self.name} fixes {key}={value}; use method reskill to change it")
+            if key in agent_over:
+                given = getattr(get_reskill_config(preset, task=task, overrides={key: agent_over[key]}), key)
+                if given != value:
+                    shown = str(value).lower() if isinstance(value, bool) else value
+                    raise UserError(f"method {self.name} fixes {key}={shown}; use method reskill to change it")
         agent_over.update(self.fixed)
         return ReSkillTrialConfig(agent=get_reskill_config(preset, task=task, overrides=agent_over),
                                   skills=get_config(preset, skill_over))
@@ -80,7 +88,9 @@ class ReSkill(Method):
         if model.state_dim != task.skill_state_dim:
             raise UserError(f"skill model has state dim {model.state_dim}, task {task.name} needs "
                             f"{task.skill_state_dim}")
-        return make_reskill_agent(env_fn, model, config.agent, seed)
+        from reskill_bench.reskill.agent import ReSkillAgent
+
+        return ReSkillAgent(env_fn, model, config.agent, seed)
 
 
 class ReSkillNoResidual(ReSkill):
@@ -118,12 +128,3 @@ def _skill_model_exists(store, data_params, skills: SkillConfig) -> bool:
         return False
     params = build.artifact_params("reskill", build.dataset_hash(data), skills)
     return store.exists(build.KIND, store.key(build.KIND, params, build.RECIPE_VERSION))
-
-
-def _text(value: Any) -> str:
-    """Settings arrive parsed from YAML; the agent and skill configs type them from strings."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (list, tuple)):
-        return ",".join(str(v) for v in value)
-    return str(value)
