@@ -424,8 +424,8 @@ class HAC(Method):
                    "subgoal testing")
     config_class = HACConfig
 
-    def make_config(self, overrides=None, task=None) -> HACConfig:
-        config = super().make_config(overrides, task)
+    def check_config(self, config: HACConfig, task=None) -> None:
+        super().check_config(config, task)
         if config.H < 0 or config.H == 1:
             raise UserError(f"method hac: H must be >= 2 (or 0 for auto), got {config.H}")
         for name in ("subgoal_test_prob", "random_action_prob"):
@@ -433,7 +433,6 @@ class HAC(Method):
                 raise UserError(f"method hac: {name} must be in [0, 1], got {getattr(config, name)}")
         if config.n_hindsight_goals < 1 or config.batch_size < 1 or config.subgoal_threshold <= 0:
             raise UserError("method hac: n_hindsight_goals and batch_size must be >= 1, subgoal_threshold > 0")
-        return config
 
     def build_agent(self, task, config: HACConfig, seed, artifacts, env_fn):
         env = env_fn()

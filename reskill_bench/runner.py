@@ -358,7 +358,7 @@ def _train(trial, task, method, config, resolved, run: RunDir, store, cache_dir,
         agent.learn(chunk, callback)
         dt = time.perf_counter() - t0
         # Agents that train in whole rollouts may overshoot the chunk; they report their true count.
-        steps = int(getattr(agent, "env_steps", steps + chunk))
+        steps = int(agent.env_steps)
         wall += dt
         bar.update(steps - bar.n)
         record(eval_row((steps - done_before) / dt if dt > 0 else None))

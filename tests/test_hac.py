@@ -185,8 +185,9 @@ def test_bad_settings_are_user_errors():
     from reskill_bench.errors import UserError
 
     for bad in ({"H": 1}, {"subgoal_test_prob": 1.5}, {"n_hindsight_goals": 0}):
+        method = get_method("hac")
         with pytest.raises(UserError, match="method hac"):
-            get_method("hac").make_config(bad)
+            method.check_config(method.make_config(bad))
 
 
 def test_reach_task_has_a_gripper_only_subgoal_space_and_the_goal_test():
