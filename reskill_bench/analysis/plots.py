@@ -15,7 +15,7 @@ import numpy as np
 
 from reskill_bench.analysis import stats
 from reskill_bench.analysis.curves import align
-from reskill_bench.analysis.report import ALL, LEVELS, Report, is_reskill
+from reskill_bench.analysis.cells import ALL, LEVELS, Report, is_reskill
 
 STYLE = {
     "font.family": "DejaVu Sans",  # ships with matplotlib: the same glyphs on every machine

@@ -1,81 +1,27 @@
 """From a sweep's runs (or several sweeps' runs, :mod:`.merge`) to the report's numbers.
 
-:func:`compute` turns the loaded runs into :class:`Cell` rows, one per (task, method) and one per method
-aggregated over tasks (task ``"all"``). :mod:`.tables` renders them as Markdown, CSV and LaTeX and
-:mod:`.plots` draws them; :func:`build_report` does everything and is what the ``report`` verb calls. Every
-file is rendered in memory before any is written (:mod:`.outputs`): a report is written whole or not at all.
+:func:`compute` turns the loaded runs into :class:`~.cells.Cell` rows (the data classes are in :mod:`.cells`),
+one per (task, method) and one per method aggregated over tasks (task ``"all"``). :mod:`.tables` renders them
+as Markdown, CSV and LaTeX and :mod:`.plots` draws them; :func:`build_report` does everything and is what the
+``report`` verb calls. Every file is rendered in memory before any is written (:mod:`.outputs`): a report is
+written whole or not at all.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from reskill_bench.analysis import stats
-from reskill_bench.analysis.curves import Run, SweepInfo, align
-from reskill_bench.analysis.merge import Source, load_merged
+from reskill_bench.analysis.cells import ALL, LEVELS, Cell, Report, default_reference, status_counts
+from reskill_bench.analysis.curves import Run, align
+from reskill_bench.analysis.merge import load_merged
+from reskill_bench.analysis.outputs import check_out_dir, write_outputs
+from reskill_bench.analysis.plots import plot_files
+from reskill_bench.analysis.tables import table_files
 from reskill_bench.errors import UserError, unknown_name
-
-ALL = "all"  # the task name of the rows aggregated over tasks
-LEVELS = (0.5, 0.8)  # success levels of the steps-to-threshold columns
-#: how the ablation table names the ReSkill configurations it knows (others keep their row label)
-ABLATION_NAMES = {
-    "reskill": "ReSkill (full)",
-    "reskill-no-residual": "w/o residual policy",
-    "reskill-no-prior": "w/o flow prior (HL acts in z: the isotropic N(0, I) skills row)",
-}
-
-
-@dataclass
-class Cell:
-    """A method's statistics on one task (or on all tasks pooled: ``task == "all"``)."""
-
-    task: str
-    label: str
-    n: int  # complete runs used
-    final: stats.Estimate
-    steps: dict[float, stats.Estimate]  # level -> censored median steps-to-threshold with CI
-    reached: dict[float, tuple[int, int]]  # level -> (runs that reached it, runs)
-    ratio: dict[float, stats.Estimate | None]  # level -> ratio to the reference (None on the reference row)
-    auc: stats.Estimate
-    n_auc: int  # runs whose curve covers the whole grid (AUC defined)
-    meaningful: stats.Estimate | None  # None when the method logs no meaningful-skill ratio
-
-
-@dataclass
-class Report:
-    info: SweepInfo
-    runs: list[Run]
-    reference: str
-    cells: list[Cell]
-    extra: list[str] = field(default_factory=list)  # run dirs on disk the spec does not name
-    grid: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    sources: list[Source] = field(default_factory=list)  # the results directories, in the order given
-    #: row label -> the directory it came from; empty for a single directory (no source column then)
-    row_source: dict[str, str] = field(default_factory=dict)
-
-    @property
-    def merged(self) -> bool:
-        return bool(self.row_source)
-
-    def cell(self, task: str, label: str) -> Cell:
-        return next(c for c in self.cells if c.task == task and c.label == label)
-
-    def complete(self, task: str, label: str) -> list[Run]:
-        return [r for r in self.runs if r.task == task and r.label == label and r.status == "complete"]
-
-
-def default_reference(labels: Sequence[str]) -> str:
-    """SPiRL when the sweep has it, else the spec's first method."""
-    return "spirl" if "spirl" in labels else labels[0]
-
-
-def is_reskill(label: str, base: str) -> bool:
-    """Rows of ReSkill or one of its ablations (by base method or row label)."""
-    return base.startswith("reskill") or label.startswith("reskill")
 
 
 def _per_task(report_runs: dict[tuple[str, str], list[Run]], tasks: Sequence[str], label: str, value) -> list:
@@ -142,9 +88,6 @@ def build_report(results_dirs: Path | Sequence[Path], out: Path | None = None, r
     """Compute the report of one or several results directories and write its tables (and plots) under
     ``out`` (default: the first directory), all files or none. ``strict``: a damaged run is a
     :class:`UserError` (nothing written) instead of a listed exclusion."""
-    from reskill_bench.analysis.outputs import check_out_dir, write_outputs
-    from reskill_bench.analysis.tables import table_files
-
     dirs = [Path(results_dirs)] if isinstance(results_dirs, (str, Path)) else [Path(d) for d in results_dirs]
     out = Path(out) if out is not None else dirs[0]
     check_out_dir(out)
@@ -156,8 +99,6 @@ def build_report(results_dirs: Path | Sequence[Path], out: Path | None = None, r
         raise UserError(f"{root / r.path}: damaged run: {r.reason} (--strict; {len(damaged)} damaged in all)")
     files = table_files(rep)
     if plots:
-        from reskill_bench.analysis.plots import plot_files
-
         files.update(plot_files(rep, reps=reps, seed=seed))
         files.update(filmstrip_files(dirs, files))
     return rep, write_outputs(out, files)
@@ -179,13 +120,6 @@ def filmstrip_files(dirs: Sequence[Path], files: dict[str, bytes]) -> dict[str, 
                                     "model from a few start states, seen from above (`skills-eval --filmstrip`)."
                                     f"\n{links}").encode()
     return found
-
-
-def status_counts(rep: Report) -> dict[str, int]:
-    counts = {"complete": 0, "failed": 0, "damaged": 0, "missing": 0}
-    for r in rep.runs:
-        counts[r.status] += 1
-    return counts
 
 
 __all__ = ["ALL", "LEVELS", "Cell", "Report", "build_report", "compute", "default_reference", "status_counts"]

@@ -12,7 +12,7 @@ import io
 import math
 
 from reskill_bench.analysis import stats
-from reskill_bench.analysis.report import ABLATION_NAMES, ALL, LEVELS, Cell, Report, is_reskill, status_counts
+from reskill_bench.analysis.cells import ABLATION_NAMES, ALL, LEVELS, Cell, Report, is_reskill, status_counts
 
 
 def fmt_num(v: float, digits: int = 2) -> str:

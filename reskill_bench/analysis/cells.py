@@ -1,0 +1,82 @@
+"""The report's numbers as data: a :class:`Cell` per (task, method), the :class:`Report` that holds them, and
+the names :mod:`.report` (which computes them), :mod:`.tables` and :mod:`.plots` (which render them) share.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from reskill_bench.analysis import stats
+from reskill_bench.analysis.curves import Run, SweepInfo
+from reskill_bench.analysis.merge import Source
+
+ALL = "all"  # the task name of the rows aggregated over tasks
+LEVELS = (0.5, 0.8)  # success levels of the steps-to-threshold columns
+#: how the ablation table names the ReSkill configurations it knows (others keep their row label)
+ABLATION_NAMES = {
+    "reskill": "ReSkill (full)",
+    "reskill-no-residual": "w/o residual policy",
+    "reskill-no-prior": "w/o flow prior (HL acts in z: the isotropic N(0, I) skills row)",
+}
+
+
+@dataclass
+class Cell:
+    """A method's statistics on one task (or on all tasks pooled: ``task == "all"``)."""
+
+    task: str
+    label: str
+    n: int  # complete runs used
+    final: stats.Estimate
+    steps: dict[float, stats.Estimate]  # level -> censored median steps-to-threshold with CI
+    reached: dict[float, tuple[int, int]]  # level -> (runs that reached it, runs)
+    ratio: dict[float, stats.Estimate | None]  # level -> ratio to the reference (None on the reference row)
+    auc: stats.Estimate
+    n_auc: int  # runs whose curve covers the whole grid (AUC defined)
+    meaningful: stats.Estimate | None  # None when the method logs no meaningful-skill ratio
+
+
+@dataclass
+class Report:
+    info: SweepInfo
+    runs: list[Run]
+    reference: str
+    cells: list[Cell]
+    extra: list[str] = field(default_factory=list)  # run dirs on disk the spec does not name
+    grid: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    sources: list[Source] = field(default_factory=list)  # the results directories, in the order given
+    #: row label -> the directory it came from; empty for a single directory (no source column then)
+    row_source: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def merged(self) -> bool:
+        return bool(self.row_source)
+
+    def cell(self, task: str, label: str) -> Cell:
+        return next(c for c in self.cells if c.task == task and c.label == label)
+
+    def complete(self, task: str, label: str) -> list[Run]:
+        return [r for r in self.runs if r.task == task and r.label == label and r.status == "complete"]
+
+
+def default_reference(labels: Sequence[str]) -> str:
+    """SPiRL when the sweep has it, else the spec's first method."""
+    return "spirl" if "spirl" in labels else labels[0]
+
+
+def is_reskill(label: str, base: str) -> bool:
+    """Rows of ReSkill or one of its ablations (by base method or row label)."""
+    return base.startswith("reskill") or label.startswith("reskill")
+
+
+def status_counts(rep: Report) -> dict[str, int]:
+    counts = {"complete": 0, "failed": 0, "damaged": 0, "missing": 0}
+    for r in rep.runs:
+        counts[r.status] += 1
+    return counts
+
+
+__all__ = ["ABLATION_NAMES", "ALL", "LEVELS", "Cell", "Report", "default_reference", "is_reskill", "status_counts"]
