@@ -13,7 +13,7 @@ import numpy as np
 
 from reskill_bench.errors import unknown_name
 from reskill_bench.methods import Method
-from reskill_bench.tasks.fetch.demonstrators import get_demonstrator, list_demonstrators
+from reskill_bench.tasks.demonstrators import get_demonstrator, list_demonstrators
 
 
 @dataclass

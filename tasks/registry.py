@@ -3,15 +3,15 @@
 A task is a :class:`TaskSpec`: its name, suite, role (``demonstration`` tasks give datasets, ``downstream``
 tasks are where RL is measured, ``reference`` tasks exist for benchmarks), the demonstration task its skills
 come from, its horizon and dimensions, and the Gymnasium id it is registered under. Suites register
-themselves through the ``reskill_bench.tasks`` entry-point group (the built-in Fetch suite included), so a
-third-party suite plugs in the same way.
+their tasks here with :func:`register_task`; :func:`reskill_bench.tasks.load_suites` runs every suite's
+``register()`` (the ``reskill_bench.tasks`` entry-point group, the built-in Fetch suite included, so a
+third-party suite plugs in the same way) once, on ``import reskill_bench``, so the lookups below see every
+suite's tasks.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
-from importlib import metadata
 from typing import Any
 
 import gymnasium as gym
@@ -65,7 +65,6 @@ class TaskSpec:
 
 
 _TASKS: dict[str, TaskSpec] = {}
-_LOADED = False
 
 
 def register_task(spec: TaskSpec) -> None:
@@ -78,32 +77,13 @@ def register_task(spec: TaskSpec) -> None:
                      kwargs=dict(spec.kwargs))
 
 
-def _load_suites() -> None:
-    global _LOADED
-    if _LOADED:
-        return
-    _LOADED = True
-    seen: set[Callable[[], None]] = set()
-    for ep in metadata.entry_points(group="reskill_bench.tasks"):
-        fn = ep.load()
-        if fn not in seen:
-            seen.add(fn)
-            fn()
-    # The built-in suite registers itself even when the distribution's metadata is absent (a bare checkout).
-    from reskill_bench.tasks.fetch import register as register_fetch
-
-    register_fetch()
-
-
 def list_tasks(role: str | None = None, suite: str | None = None) -> list[TaskSpec]:
     """Registered tasks, optionally filtered by role and suite, in registration order."""
-    _load_suites()
     return [t for t in _TASKS.values() if (role is None or t.role == role) and (suite is None or t.suite == suite)]
 
 
 def get_task(name: str) -> TaskSpec:
     """The task called ``name``; an unknown name is a UserError naming the close matches."""
-    _load_suites()
     if name not in _TASKS:
         raise unknown_name("task", name, _TASKS)
     return _TASKS[name]

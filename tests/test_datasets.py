@@ -96,7 +96,7 @@ def test_released_recipe_stops_at_success(tmp_path):
 
 
 def test_released_noise_is_a_near_constant_offset():
-    from reskill_bench.tasks.fetch.demonstrators import SmoothNoise
+    from reskill_bench.tasks.demonstrators import SmoothNoise
 
     def spread(period):
         n = SmoothNoise(0.5, period=period)
@@ -188,7 +188,7 @@ def test_store_reuse_and_layout(tmp_path, monkeypatch, capsys):
     def must_not_run(job):
         raise AssertionError("collected again instead of reusing the stored dataset")
 
-    monkeypatch.setattr(collect_mod, "_run_chunk", must_not_run)
+    monkeypatch.setattr(collect_mod, "run_chunk", must_not_run)
     assert collect_dataset(TASK, 12, seed=5, workers=2, store=store, progress=False) == path
     assert path.stat().st_mtime_ns == mtime
     # The CLI prints the stored path (and reuses it too).

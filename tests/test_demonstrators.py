@@ -8,7 +8,7 @@ import pytest
 from reskill_bench.data.collect import episode_rng, run_episode
 from reskill_bench.errors import UserError
 from reskill_bench.tasks import get_task
-from reskill_bench.tasks.fetch.demonstrators import (
+from reskill_bench.tasks.demonstrators import (
     DEFAULT_NOISE, Demonstrator, SmoothNoise, get_demonstrator, list_demonstrators,
 )
 

@@ -25,7 +25,7 @@ import pytest
 from reskill_bench.data.collect import episode_rng, run_episode
 from reskill_bench.tasks import get_task
 from reskill_bench.tasks.fetch import scene
-from reskill_bench.tasks.fetch.demonstrators import get_demonstrator
+from reskill_bench.tasks.demonstrators import get_demonstrator
 
 FIXTURE = os.path.join(os.path.dirname(__file__), "data", "hook_scenes.json")
 OBS_ATOL = 1e-9

@@ -12,7 +12,7 @@ import pytest
 import reskill_bench  # noqa: F401  (registers the gym ids)
 from reskill_bench.data.collect import run_episode
 from reskill_bench.tasks import get_task, list_tasks
-from reskill_bench.tasks.fetch.demonstrators import get_demonstrator, list_demonstrators
+from reskill_bench.tasks.demonstrators import get_demonstrator, list_demonstrators
 
 MW = [t.name for t in list_tasks(suite="metaworld")]
 RS = [t.name for t in list_tasks(suite="robosuite")]

@@ -16,7 +16,7 @@ from reskill_bench.skills import (PAPER, RELEASED, SkillModel, bootstrap_ci, get
                                   meaningful, save_skill_model, train_skill_model)
 from reskill_bench.skills.model import gaussian_log_prob
 from reskill_bench.tasks import get_task
-from reskill_bench.tasks.fetch.demonstrators import get_demonstrator
+from reskill_bench.tasks.demonstrators import get_demonstrator
 
 H = 10
 

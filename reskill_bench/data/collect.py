@@ -20,6 +20,9 @@ What a dataset is made of:
 * Episodes of ``min_steps`` (11) steps or fewer are dropped (too short for one 10-step skill). ``episodes``
   counts *kept* episodes: the dataset holds the first N kept episodes in index order.
 
+One episode's rollout and one chunk's worker are in :mod:`reskill_bench.data.rollout`; this module runs a
+whole collection: its parameters (the store key), the chunks, the final file, and the store recipe.
+
 Interruption safety: work is done in fixed chunks of episode indices; each finished chunk is written
 atomically into a ``.partial`` directory next to the destination (``PATH.partial`` for ``--out PATH``,
 ``<store>/dataset/.<key>.partial`` in the store) together with the parameters it belongs to. The final
@@ -31,8 +34,6 @@ aimed at the same destination is refused with a clear message.
 from __future__ import annotations
 
 import fcntl
-import io
-import math
 import multiprocessing as mp
 import os
 import shutil
@@ -47,9 +48,13 @@ import numpy as np
 
 from reskill_bench import __version__
 from reskill_bench.data.dataset import DATA_FILE, Episode, read_metadata, write_dataset
+from reskill_bench.data.rollout import (
+    chunk_counts, chunk_path, chunk_size, episode_rng, read_chunk, run_chunk, run_episode, worker_init,
+)
 from reskill_bench.errors import UserError
-from reskill_bench.io import atomic_write_bytes
 from reskill_bench.store import ArtifactStore, canonical_json
+from reskill_bench.tasks import demonstrators as demos
+from reskill_bench.tasks import get_task
 
 #: episodes of this many steps or fewer are dropped (docs/tasks.md)
 MIN_STEPS = 11
@@ -69,158 +74,11 @@ __all__ = ["collect_dataset", "dataset_params", "run_episode", "episode_rng", "t
 
 
 # -------------------------------------------------------------------------------------------------
-# One episode
-# -------------------------------------------------------------------------------------------------
-def episode_rng(seed: int, index: int) -> tuple[int, np.random.Generator]:
-    """(env reset seed, generator for demonstrator choice and noise) of episode ``index``."""
-    ss = np.random.SeedSequence([int(seed), int(index)])
-    env_seed = int(ss.generate_state(1)[0])
-    return env_seed, np.random.default_rng(ss.spawn(1)[0])
-
-
-def run_episode(env, demonstrator, env_seed: int, rng: np.random.Generator, *,
-                stop_at_success: bool = False) -> Episode:
-    """Roll out one episode of ``demonstrator`` on ``env`` (a goal-env with a time limit): to the horizon,
-    or until the task succeeds in the demonstrator's final phase with ``stop_at_success``."""
-    demonstrator.reset(rng)
-    obs, _ = env.reset(seed=env_seed)
-    observation, achieved, desired = [obs["observation"]], [obs["achieved_goal"]], [obs["desired_goal"]]
-    actions, rewards, terms, truncs, succ, phase = [], [], [], [], [], []
-    while True:
-        action = demonstrator.act(obs)
-        phase.append(demonstrator.phase_index)
-        obs, reward, terminated, truncated, info = env.step(action)
-        success = bool(info["is_success"])
-        done = stop_at_success and success and demonstrator.in_final_phase
-        observation.append(obs["observation"])
-        achieved.append(obs["achieved_goal"])
-        desired.append(obs["desired_goal"])
-        actions.append(action)
-        rewards.append(reward)
-        succ.append(success)
-        terms.append(bool(terminated) or done)
-        truncs.append(bool(truncated) and not terms[-1])
-        if terms[-1] or truncs[-1]:
-            break
-    return Episode(
-        observation=np.asarray(observation, np.float64), achieved_goal=np.asarray(achieved, np.float64),
-        desired_goal=np.asarray(desired, np.float64), actions=np.asarray(actions, np.float32),
-        rewards=np.asarray(rewards, np.float64), terminations=np.asarray(terms), truncations=np.asarray(truncs),
-        success=np.asarray(succ), phase=np.asarray(phase, np.int8),
-        attrs={"seed": env_seed, "demonstrator": demonstrator.name, "success": bool(succ[-1])},
-    )
-
-
-# -------------------------------------------------------------------------------------------------
-# Chunks (the unit of parallel work and of resumption)
-# -------------------------------------------------------------------------------------------------
-_WORKER_ENVS: dict[str, Any] = {}
-
-
-def _chunk_size(episodes: int) -> int:
-    # A function of N only (so a resumed run finds the same chunks): small enough that two workers
-    # share a small job, large enough that per-chunk overhead stays negligible.
-    return max(1, min(25, math.ceil(episodes / 16)))
-
-
-def _chunk_path(partial: Path, c: int) -> Path:
-    return partial / f"chunk-{c:06d}.npz"
-
-
-def _worker_init(parent_pid: int) -> None:
-    # Ctrl-C reaches the whole process group: let the parent handle it (and stop the pool) alone.
-    import signal
-    import threading
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-    def watch_parent() -> None:
-        # If the parent is killed (kill -9 runs no cleanup), exit instead of idling forever as an orphan.
-        while True:
-            time.sleep(1.0)
-            try:
-                os.kill(parent_pid, 0)
-            except ProcessLookupError:
-                os._exit(1)
-            except PermissionError:
-                pass
-
-    threading.Thread(target=watch_parent, daemon=True).start()
-
-
-def _run_chunk(job: tuple[dict, str, int, int]) -> tuple[int, int, float]:
-    """Collect episodes ``[c*size, (c+1)*size)`` into ``partial``; returns (c, kept, CPU seconds used)."""
-    cpu0 = time.process_time()
-    params, partial, c, size = job
-    from reskill_bench.tasks import get_task
-    from reskill_bench.tasks.fetch.demonstrators import get_demonstrator
-
-    task = params["task"]
-    if task not in _WORKER_ENVS:
-        _WORKER_ENVS[task] = get_task(task).make()
-    env = _WORKER_ENVS[task]
-    names = params["demonstrators"]
-    kept: list[tuple[int, int, Episode]] = []
-    dropped: list[int] = []
-    for i in range(c * size, (c + 1) * size):
-        env_seed, rng = episode_rng(params["seed"], i)
-        d = int(rng.integers(len(names)))
-        demo = get_demonstrator(names[d], noise=params["noise"], noise_period=params["noise_period"])
-        ep = run_episode(env, demo, env_seed, rng, stop_at_success=params["episode_end"] == "success")
-        if len(ep) <= params["min_steps"]:
-            dropped.append(i)
-        else:
-            kept.append((i, d, ep))
-    arrays: dict[str, np.ndarray] = {
-        "index": np.array([k[0] for k in kept], np.int64), "demo": np.array([k[1] for k in kept], np.int64),
-        "env_seed": np.array([k[2].attrs["seed"] for k in kept], np.int64),
-        "length": np.array([len(k[2]) for k in kept], np.int64), "dropped": np.array(dropped, np.int64),
-    }
-    for name in ("observation", "achieved_goal", "desired_goal", "actions", "rewards", "terminations",
-                 "truncations", "success", "phase"):
-        parts = [getattr(k[2], name) for k in kept]
-        arrays[name] = np.concatenate(parts) if parts else np.zeros((0,))
-    buf = io.BytesIO()  # in memory first: a full disk then fails in one atomic write, no torn zip left
-    np.savez(buf, **arrays)
-    atomic_write_bytes(_chunk_path(Path(partial), c), buf.getvalue())
-    return c, len(kept), time.process_time() - cpu0
-
-
-def _read_chunk(path: Path, names: list[str]) -> list[Episode]:
-    with np.load(path) as z:
-        a = {k: z[k] for k in z.files}
-    episodes, so, sa = [], 0, 0
-    for j, T in enumerate(a["length"]):
-        T = int(T)
-        name = names[int(a["demo"][j])]
-        ep = Episode(
-            observation=a["observation"][so:so + T + 1], achieved_goal=a["achieved_goal"][so:so + T + 1],
-            desired_goal=a["desired_goal"][so:so + T + 1], actions=a["actions"][sa:sa + T],
-            rewards=a["rewards"][sa:sa + T], terminations=a["terminations"][sa:sa + T],
-            truncations=a["truncations"][sa:sa + T], success=a["success"][sa:sa + T], phase=a["phase"][sa:sa + T],
-            attrs={"seed": int(a["env_seed"][j]), "demonstrator": name,
-                   "success": bool(a["success"][sa + T - 1]), "source_index": int(a["index"][j])},
-        )
-        episodes.append(ep)
-        so += T + 1
-        sa += T
-    return episodes
-
-
-def _chunk_counts(path: Path) -> tuple[int, int]:
-    with np.load(path) as z:
-        return int(z["length"].shape[0]), int(z["dropped"].shape[0])
-
-
-# -------------------------------------------------------------------------------------------------
 # A whole collection
 # -------------------------------------------------------------------------------------------------
 def dataset_params(task: str, episodes: int, seed: int = 0, noise: float | None = None,
                    episode_end: str = "horizon", noise_period: float = DEFAULT_NOISE_PERIOD) -> dict[str, Any]:
     """Everything that determines a dataset (its content address), validated."""
-    from reskill_bench.tasks import get_task
-    from reskill_bench.tasks.fetch import demonstrators as demos
-
     spec = get_task(task)
     if not spec.demonstrators:
         raise UserError(f"task {task!r} has no scripted demonstrators to collect from")
@@ -281,12 +139,12 @@ def _collect_chunks(params: dict, partial: Path, workers: int, progress: bool) -
     from tqdm import tqdm
 
     n = params["episodes"]
-    size = _chunk_size(n)
+    size = chunk_size(n)
     LAST_RUN.update(chunk_cpu_s=0.0, workers=workers)
     done: dict[int, int] = {}
     for p in partial.glob("chunk-*.npz"):
         try:
-            done[int(p.stem.split("-")[1])] = _chunk_counts(p)[0]
+            done[int(p.stem.split("-")[1])] = chunk_counts(p)[0]
         except Exception:  # an unreadable chunk (torn by a crash of the filesystem): redo it
             p.unlink(missing_ok=True)
 
@@ -328,20 +186,20 @@ def _collect_chunks(params: dict, partial: Path, workers: int, progress: bool) -
     try:
         if workers <= 1:
             while prefix()[1] < n:
-                finish(*_run_chunk(job(lowest_missing())))
+                finish(*run_chunk(job(lowest_missing())))
         else:
             ctx = mp.get_context("forkserver")
-            ctx.set_forkserver_preload(["reskill_bench.data.collect", "reskill_bench.tasks.fetch.tasks"])
+            ctx.set_forkserver_preload(["reskill_bench.data.rollout", "reskill_bench.tasks.fetch.tasks"])
             # ProcessPoolExecutor, not Pool: a worker that dies (OOM, kill -9) raises BrokenProcessPool
             # here instead of hanging the collection forever.
-            pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
+            pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=worker_init,
                                        initargs=(os.getpid(),))
             try:
                 pending: dict[int, Any] = {}
                 while prefix()[1] < n:
                     while len(pending) < 2 * workers and (want_more() or not pending):
                         c = lowest_missing()
-                        pending[c] = pool.submit(_run_chunk, job(c))
+                        pending[c] = pool.submit(run_chunk, job(c))
                         in_flight.add(c)
                     finished, _ = wait(pending.values(), return_when=FIRST_COMPLETED)
                     for c in [c for c, f in pending.items() if f in finished]:
@@ -365,15 +223,12 @@ def _collect_chunks(params: dict, partial: Path, workers: int, progress: bool) -
 
 def _assemble(params: dict, partial: Path, chunks: list[int], dest: Path) -> dict[str, Any]:
     """Write the first N kept episodes of ``chunks`` to ``dest``; returns the metadata."""
-    from reskill_bench.tasks import get_task
-    from reskill_bench.tasks.fetch.demonstrators import get_demonstrator
-
     n, names = params["episodes"], params["demonstrators"]
     episodes: list[Episode] = []
     drops = []
     for c in chunks:
-        episodes += _read_chunk(_chunk_path(partial, c), names)
-        with np.load(_chunk_path(partial, c)) as z:
+        episodes += read_chunk(chunk_path(partial, c), names)
+        with np.load(chunk_path(partial, c)) as z:
             drops.append(z["dropped"])
     episodes = episodes[:n]
     last_index = episodes[-1].attrs["source_index"]
@@ -384,7 +239,7 @@ def _assemble(params: dict, partial: Path, chunks: list[int], dest: Path) -> dic
         mine = [e for e in episodes if e.attrs["demonstrator"] == name]
         per_demo[name] = {"episodes": len(mine),
                           "success_rate": float(np.mean([e.succeeded for e in mine])) if mine else None,
-                          "phases": list(get_demonstrator(name).phases)}
+                          "phases": list(demos.get_demonstrator(name).phases)}
     metadata = {
         **{k: params[k] for k in ("task", "seed", "noise", "noise_period", "episode_end", "min_steps",
                                   "recipe_version", "demonstrator_version")},

@@ -146,7 +146,7 @@ def measure_fidelity(model: SkillModel, task: str, *, episodes: int = 100, seed:
     bootstrap 95 % CI of the pooled last-step oracle success; ``ratio_ci`` that of the ratio.
     """
     from reskill_bench.tasks import get_task
-    from reskill_bench.tasks.fetch.demonstrators import get_demonstrator
+    from reskill_bench.tasks.demonstrators import get_demonstrator
 
     if episodes < 1:
         raise UserError(f"fidelity episodes must be >= 1, got {episodes}")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from reskill_bench.tasks.demonstrators import register_demonstrator
+from reskill_bench.tasks.fetch.demonstrators import FETCH_DEMONSTRATORS
 from reskill_bench.tasks.registry import TaskSpec, register_task
 
 _ENV = "reskill_bench.tasks.fetch.tasks"
@@ -81,5 +83,7 @@ FETCH_TASKS = (
 
 def register() -> None:
     """Register the Fetch suite (entry point of the ``reskill_bench.tasks`` group)."""
+    for name, make in FETCH_DEMONSTRATORS.items():
+        register_demonstrator(name, make)
     for spec in FETCH_TASKS:
         register_task(spec)

@@ -7,7 +7,7 @@ Every task: episode length 200 steps, skill horizon 10 (so 20 skills an episode)
 
 from __future__ import annotations
 
-from reskill_bench.tasks.fetch.demonstrators import register_demonstrator
+from reskill_bench.tasks.demonstrators import register_demonstrator
 from reskill_bench.tasks.metaworld import demonstrators as _demos
 from reskill_bench.tasks.metaworld.env import HORIZON, OBS_DIM, SKILL_HORIZON, SKILL_STATE_DIM
 from reskill_bench.tasks.registry import TaskSpec, register_task

@@ -2,8 +2,8 @@
 
 ``metaworld.policies`` holds a scripted expert for every Meta-World task; each reads the flat 39-d
 observation. A task's ``skill_state(obs)`` (observation ++ desired goal) is exactly that vector, so the
-expert runs on the goal-env dict unchanged. Exploration noise is the Fetch demonstrators' smooth noise
-(:class:`~reskill_bench.tasks.fetch.demonstrators.SmoothNoise`) added to the xyz action, so noisy
+expert runs on the goal-env dict unchanged. Exploration noise is the demonstrators' shared smooth noise
+(:class:`~reskill_bench.tasks.demonstrators.SmoothNoise`) added to the xyz action, so noisy
 demonstrations are different smooth paths rather than jitter.
 
 The experts are closed-loop policies without exposed phases: each demonstrator has the single phase
@@ -16,7 +16,7 @@ import importlib
 
 import numpy as np
 
-from reskill_bench.tasks.fetch.demonstrators import DEFAULT_NOISE, SmoothNoise
+from reskill_bench.tasks.demonstrators import DEFAULT_NOISE, SmoothNoise
 
 #: demonstrator name -> the expert policy class in ``metaworld.policies``
 EXPERTS = {

@@ -8,7 +8,7 @@ Every task: episode length 100 steps at 20 Hz, skill horizon 10 (so 10 skills an
 
 from __future__ import annotations
 
-from reskill_bench.tasks.fetch.demonstrators import register_demonstrator
+from reskill_bench.tasks.demonstrators import register_demonstrator
 from reskill_bench.tasks.registry import TaskSpec, register_task
 from reskill_bench.tasks.robosuite import demonstrators as _demos
 from reskill_bench.tasks.robosuite.env import HORIZON, OBS_DIM, SKILL_HORIZON, SKILL_STATE_DIM

@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from reskill_bench.tasks.fetch.demonstrators import DEFAULT_NOISE, PickAndPlaceDemonstrator
+from reskill_bench.tasks.demonstrators import DEFAULT_NOISE
+from reskill_bench.tasks.fetch.demonstrators import PickAndPlaceDemonstrator
 
 
 class RobosuitePickAndPlace(PickAndPlaceDemonstrator):

@@ -19,7 +19,7 @@ import numpy as np
 
 from reskill_bench.data.collect import episode_rng, run_episode
 from reskill_bench.tasks import get_task
-from reskill_bench.tasks.fetch.demonstrators import get_demonstrator
+from reskill_bench.tasks.demonstrators import get_demonstrator
 
 SCENE_SEEDS = range(15)  # every (shape, bump count) pair occurs: box 11, 14; cylinder 12
 RANDOM_STEPS = 20
