@@ -30,8 +30,8 @@ def main() -> None:
     from reskill_bench.reskill.config import get_reskill_config
     from reskill_bench.bench.agent_speed import compare_agent_speed
     from reskill_bench.settings import parse_settings
-    from reskill_bench.skills.config import get_config
-    from reskill_bench.skills.model import SkillModel
+    from reskill_bench.reskill.skill_config import get_config
+    from reskill_bench.reskill.model import SkillModel
     from reskill_bench.tasks import get_task
 
     torch.set_num_threads(1)

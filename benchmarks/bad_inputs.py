@@ -645,8 +645,8 @@ def make_fixtures(fix: Path) -> None:
     fix.mkdir(parents=True, exist_ok=True)
     code = f"""
 from reskill_bench.data.collect import collect_dataset
-from reskill_bench.skills.config import get_config
-from reskill_bench.skills.model import SkillModel, save_skill_model
+from reskill_bench.reskill.skill_config import get_config
+from reskill_bench.reskill.model import SkillModel, save_skill_model
 collect_dataset("fetch-place-multigoal", 3, seed=0, workers=1, out={str(fix / "data.hdf5")!r}, progress=False)
 save_skill_model(SkillModel(get_config("paper"), 28, 4), {str(fix / "model.pt")!r})
 """

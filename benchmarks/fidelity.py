@@ -3,7 +3,7 @@
 For each profile (``default``, ``small``, and the released data recipe ``released-recipe``) the demonstration
 dataset and the ReSkill skill model are built through the artifact store exactly as a sweep builds them (so
 the figures describe the models the sweeps use), then the closed-loop oracle fidelity
-(:mod:`reskill_bench.skills.fidelity`) is measured on the model's demonstration task and on every task whose
+(:mod:`reskill_bench.reskill.fidelity`) is measured on the model's demonstration task and on every task whose
 skills come from it.
 
     python benchmarks/fidelity.py                               # default, small, released-recipe
@@ -32,9 +32,9 @@ from reskill_bench.data.collect import RELEASED_RECIPE
 from reskill_bench.io import atomic_write_json
 from reskill_bench.methods import ARTIFACT_PROFILES, get_method
 from reskill_bench.runner import resolve_artifacts
-from reskill_bench.skills.build import MODEL_FILE
-from reskill_bench.skills.fidelity import measure_fidelity
-from reskill_bench.skills.model import load_skill_model
+from reskill_bench.reskill.build import MODEL_FILE
+from reskill_bench.reskill.fidelity import measure_fidelity
+from reskill_bench.reskill.model import load_skill_model
 from reskill_bench.store import ArtifactStore
 from reskill_bench.tasks import get_task, list_tasks
 

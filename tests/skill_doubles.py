@@ -1,6 +1,6 @@
 """A small, randomly initialised skill model with the interface the agents use (test double).
 
-It has what ``reskill_bench.skills.SkillModel`` offers the RL side: ``z_dim``, ``horizon``, ``state_dim``,
+It has what ``reskill_bench.reskill.SkillModel`` offers the RL side: ``z_dim``, ``horizon``, ``state_dim``,
 ``action_dim``, ``decode(z, s)`` in [-1, 1], ``prior_to_z(g, s0)`` (an invertible, state-conditioned affine
 map standing in for the flow) and optionally ``normalize(s)``.
 """

@@ -196,8 +196,8 @@ CASES = [
 @pytest.fixture(scope="module")
 def fixtures(tmp_path_factory) -> Path:
     """An untrained skill model that fits fetch-slippery-push (skills-eval cases get past loading it)."""
-    from reskill_bench.skills.config import get_config
-    from reskill_bench.skills.model import SkillModel, save_skill_model
+    from reskill_bench.reskill.skill_config import get_config
+    from reskill_bench.reskill.model import SkillModel, save_skill_model
 
     fix = tmp_path_factory.mktemp("fixtures")
     save_skill_model(SkillModel(get_config("paper"), 28, 4), fix / "model.pt")

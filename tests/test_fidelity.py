@@ -8,7 +8,7 @@ import torch
 
 import reskill_bench  # noqa: F401
 from reskill_bench.errors import UserError
-from reskill_bench.skills.fidelity import demonstrator_episode, measure_fidelity, oracle_episode
+from reskill_bench.reskill.fidelity import demonstrator_episode, measure_fidelity, oracle_episode
 from reskill_bench.tasks import get_task
 from reskill_bench.tasks.demonstrators import get_demonstrator
 

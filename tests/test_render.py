@@ -179,7 +179,8 @@ def test_render_trained_run_loads_its_final_checkpoint(gl, tmp_path, capsys):
 
 
 def _untrained_skill_model(tmp_path):
-    from reskill_bench.skills import PAPER, SkillModel, save_skill_model
+    from reskill_bench.reskill.model import SkillModel, save_skill_model
+    from reskill_bench.reskill.skill_config import PAPER
     from reskill_bench.tasks import get_task
 
     torch.manual_seed(0)
@@ -206,8 +207,8 @@ def test_skills_eval_filmstrip_writes_a_png(tmp_path, capsys):
 
 
 def test_filmstrip_paths_share_their_start_and_video_frames(gl, tmp_path):
-    from reskill_bench.skills import load_skill_model
-    from reskill_bench.skills.filmstrip import collect_paths, write_filmstrip
+    from reskill_bench.reskill.model import load_skill_model
+    from reskill_bench.reskill.filmstrip import collect_paths, write_filmstrip
     from reskill_bench.tasks import get_task
 
     model = load_skill_model(_untrained_skill_model(tmp_path))

@@ -277,7 +277,7 @@ def test_same_seed_same_run_and_meaningful_ratio():
     _assert_same(runs[0][2], runs[1][2])
     assert not all(torch.equal(x, y) for x, y in zip(runs[0][2]["params"], runs[2][2]["params"]))
     # the meaningful-skill ratio against an independent count from the recorded object positions
-    from reskill_bench.skills.meaningful import meaningful
+    from reskill_bench.reskill.meaningful import meaningful
 
     agent, rec, _ = runs[0]
     hits = total = offset = 0
@@ -313,8 +313,8 @@ def test_running_normaliser_without_a_model_normaliser():
 
 @pytest.mark.parametrize("preset", ["paper", "released"])
 def test_with_the_real_skill_model_class(preset):
-    from reskill_bench.skills.config import get_config
-    from reskill_bench.skills.model import SkillModel
+    from reskill_bench.reskill.skill_config import get_config
+    from reskill_bench.reskill.model import SkillModel
 
     torch.manual_seed(0)
     model = SkillModel(get_config(preset), state_dim=TASK.skill_state_dim, action_dim=TASK.action_dim)

@@ -12,9 +12,11 @@ import torch
 from reskill_bench.cli import main
 from reskill_bench.data.windows import Windows
 from reskill_bench.errors import UserError
-from reskill_bench.skills import (PAPER, RELEASED, SkillModel, bootstrap_ci, get_config, load_skill_model,
-                                  meaningful, save_skill_model, train_skill_model)
-from reskill_bench.skills.model import gaussian_log_prob
+from reskill_bench.reskill.meaningful import bootstrap_ci, meaningful
+from reskill_bench.reskill.model import SkillModel, load_skill_model, save_skill_model
+from reskill_bench.reskill.skill_config import PAPER, RELEASED, get_config
+from reskill_bench.reskill.train import train_skill_model
+from reskill_bench.reskill.model import gaussian_log_prob
 from reskill_bench.tasks import get_task
 from reskill_bench.tasks.demonstrators import get_demonstrator
 

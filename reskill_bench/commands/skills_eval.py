@@ -60,7 +60,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--out", help="also write the JSON result to this file")
     p.add_argument("--filmstrip", metavar="FILE", help="also draw the end-effector and object paths of prior and "
-                   "N(0, I) skills from 3 start states, top-down (.png/.svg/.pdf; reskill_bench.skills.filmstrip)")
+                   "N(0, I) skills from 3 start states, top-down (.png/.svg/.pdf; reskill_bench.reskill.filmstrip)")
     p.add_argument("--filmstrip-video", metavar="FILE", help="with --filmstrip: the first start state's skills "
                    "rendered side by side (.gif/.mp4; needs a GL backend, see `reskill-bench render --help`)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -74,7 +74,7 @@ def _model_path(text: str) -> Path:
 
 def _heldout_mse(model, dataset: str | None) -> dict[str, Any] | None:
     """Reconstruction MSE on the validation windows of the model's dataset (or of ``dataset``)."""
-    from reskill_bench.skills.train import evaluate
+    from reskill_bench.reskill.train import evaluate
 
     meta = getattr(model, "meta", {}) or {}
     path = dataset or meta.get("dataset_path")
@@ -104,7 +104,8 @@ def evaluate_skills(model_path: str, task: str, *, samples: int = 200, skills_pe
     """The whole analysis as a JSON-ready dict (what the verb prints)."""
     from tqdm.auto import tqdm
 
-    from reskill_bench.skills import load_skill_model, run_skill_analysis
+    from reskill_bench.reskill.meaningful import run_skill_analysis
+    from reskill_bench.reskill.model import load_skill_model
     from reskill_bench.tasks import get_task
 
     if samples < 1:
@@ -140,7 +141,7 @@ def evaluate_skills(model_path: str, task: str, *, samples: int = 200, skills_pe
         result[name] = r.summary(threshold, seed=seed)
     result["heldout"] = _heldout_mse(model, dataset)
     if fidelity_episodes and spec.demonstrators:
-        from reskill_bench.skills.fidelity import measure_fidelity
+        from reskill_bench.reskill.fidelity import measure_fidelity
 
         bar = tqdm(total=fidelity_episodes * len(spec.demonstrators), desc=f"fidelity {task}", disable=not progress,
                    dynamic_ncols=True)
@@ -196,7 +197,7 @@ def run(args: argparse.Namespace) -> int:
         from reskill_bench.data.dataset import read_metadata
 
         read_metadata(args.dataset)  # missing or corrupt: one line now, not after the analysis
-    from reskill_bench.skills import filmstrip
+    from reskill_bench.reskill import filmstrip
 
     filmstrip.check_paths(args.filmstrip, args.filmstrip_video)
     result = evaluate_skills(args.model, args.task, samples=args.samples,

@@ -49,9 +49,9 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from reskill_bench.io import read_json
-    from reskill_bench.skills.build import MODEL_FILE, build_skill_model
+    from reskill_bench.reskill.build import MODEL_FILE, build_skill_model
     from reskill_bench.settings import parse_settings
-    from reskill_bench.skills.config import get_config
+    from reskill_bench.reskill.skill_config import get_config
     from reskill_bench.store import ArtifactStore, default_root
 
     if args.model not in MODELS:

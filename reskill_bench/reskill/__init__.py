@@ -28,7 +28,7 @@ from typing import Any
 from reskill_bench.errors import UserError, unknown_name
 from reskill_bench.methods import ArtifactSettings, ArtifactSpec, Method
 from reskill_bench.reskill.config import METHOD_OVERRIDES, ReSkillConfig, get_reskill_config
-from reskill_bench.skills.config import SkillConfig, get_config
+from reskill_bench.reskill.skill_config import SkillConfig, get_config
 
 
 @dataclass(frozen=True)
@@ -67,7 +67,7 @@ class ReSkill(Method):
 
     def artifacts(self, task, config: ReSkillTrialConfig, settings: ArtifactSettings) -> dict[str, ArtifactSpec]:
         from reskill_bench.data.collect import demonstration_dataset
-        from reskill_bench.skills.build import build_skill_model
+        from reskill_bench.reskill.build import build_skill_model
 
         skills = profile_skill_config(config.skills, settings)
         dataset = demonstration_dataset(task, settings)
@@ -81,8 +81,8 @@ class ReSkill(Method):
         return {"dataset": dataset, "skill_model": model}
 
     def build_agent(self, task, config: ReSkillTrialConfig, seed, artifacts, env_fn):
-        from reskill_bench.skills.build import MODEL_FILE
-        from reskill_bench.skills.model import load_skill_model
+        from reskill_bench.reskill.build import MODEL_FILE
+        from reskill_bench.reskill.model import load_skill_model
 
         model = load_skill_model(Path(artifacts["skill_model"]) / MODEL_FILE)
         if model.state_dim != task.skill_state_dim:
@@ -108,7 +108,7 @@ class ReSkillNoPrior(ReSkill):
 def profile_skill_config(skills: SkillConfig, settings: ArtifactSettings) -> SkillConfig:
     """The skill config a trial trains under an artifact profile: the profile's epochs, and on the ``paper``
     preset its ``skill_overrides`` for every field the trial left at the preset's value."""
-    from reskill_bench.skills.config import CONFIGS
+    from reskill_bench.reskill.skill_config import CONFIGS
 
     if settings.skill_epochs is not None:
         skills = dataclasses.replace(skills, epochs=settings.skill_epochs)
@@ -121,7 +121,7 @@ def profile_skill_config(skills: SkillConfig, settings: ArtifactSettings) -> Ski
 
 def _skill_model_exists(store, data_params, skills: SkillConfig) -> bool:
     from reskill_bench.data.collect import stored_dataset_file
-    from reskill_bench.skills import build
+    from reskill_bench.reskill import build
 
     data = stored_dataset_file(store, data_params)
     if data is None:

@@ -14,7 +14,7 @@ from typing import Any
 
 from reskill_bench.errors import UserError
 from reskill_bench.io import atomic_write_csv, atomic_write_json
-from reskill_bench.skills.config import SkillConfig
+from reskill_bench.reskill.skill_config import SkillConfig
 
 KIND = "skill-model"
 #: bump when the training recipe's output changes for the same (dataset, config)
@@ -46,8 +46,8 @@ def train_into(out_dir: Path, dataset_path: Path, config: SkillConfig, *, data_h
                progress: bool = True) -> dict[str, Any]:
     """Load the dataset, train, and write the artifact's files into ``out_dir``; returns manifest extras."""
     from reskill_bench.data import load_dataset, windows_from_dataset
-    from reskill_bench.skills.model import save_skill_model
-    from reskill_bench.skills.train import train_skill_model
+    from reskill_bench.reskill.model import save_skill_model
+    from reskill_bench.reskill.train import train_skill_model
 
     ds = load_dataset(dataset_path)
     velocity_dims = _velocity_dims(ds.metadata)

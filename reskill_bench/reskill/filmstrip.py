@@ -3,7 +3,7 @@
 From each of a few start states of a task (reset seeds ``seed, seed+1, ...``), K skills are drawn from the
 state-conditioned flow prior and K from N(0, I), and each is decoded closed loop in the simulator for
 ``skills`` consecutive skills (z re-drawn at every skill boundary, from the current skill state for the
-prior, as :func:`reskill_bench.skills.meaningful.run_skill_analysis` does). The end-effector path and the
+prior, as :func:`reskill_bench.reskill.meaningful.run_skill_analysis` does). The end-effector path and the
 task object's path of every execution are drawn top-down (x-y) in a matplotlib figure with two panels per
 start state: prior left, N(0, I) right. This is the picture behind the meaningful-skill ratio: prior draws
 go to the block and move it, isotropic draws wander.
@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from reskill_bench.skills.meaningful import DEFAULT_THRESHOLD, displacement
+from reskill_bench.reskill.meaningful import DEFAULT_THRESHOLD, displacement
 
 SOURCES = ("prior", "isotropic")
 TITLES = {"prior": "flow prior p(z | s)", "isotropic": "N(0, I)"}
@@ -253,7 +253,7 @@ def for_skills_eval(args) -> dict[str, Any] | None:
     its ``--task`` from start seeds ``--seed, --seed+1, ...``, with its ``--threshold`` and ``--object``."""
     if not getattr(args, "filmstrip", None):
         return None
-    from reskill_bench.skills.model import load_skill_model
+    from reskill_bench.reskill.model import load_skill_model
 
     model_path = Path(args.model).expanduser()
     model_path = model_path / "model.pt" if model_path.is_dir() else model_path

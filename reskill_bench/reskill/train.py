@@ -12,8 +12,8 @@ from tqdm.auto import tqdm
 
 from reskill_bench.data.windows import Windows
 from reskill_bench.errors import UserError
-from reskill_bench.skills.config import SkillConfig
-from reskill_bench.skills.model import SkillModel
+from reskill_bench.reskill.skill_config import SkillConfig
+from reskill_bench.reskill.model import SkillModel
 
 _EVAL_CHUNK = 4096
 

@@ -28,8 +28,8 @@ import numpy as np
 import torch
 
 from reskill_bench.errors import UserError
-from reskill_bench.skills.meaningful import bootstrap_ci
-from reskill_bench.skills.model import SkillModel
+from reskill_bench.reskill.meaningful import bootstrap_ci
+from reskill_bench.reskill.model import SkillModel
 
 __all__ = ["OracleEpisode", "oracle_episode", "demonstrator_episode", "measure_fidelity"]
 

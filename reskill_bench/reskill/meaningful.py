@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from reskill_bench.skills.model import SkillModel
+from reskill_bench.reskill.model import SkillModel
 
 DEFAULT_THRESHOLD = 0.01  # metres
 

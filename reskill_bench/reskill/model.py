@@ -23,7 +23,7 @@ from torch import Tensor, nn
 from reskill_bench.agents.nets import mlp as _mlp
 from reskill_bench.errors import UserError
 from reskill_bench.io import atomic_torch_save
-from reskill_bench.skills.config import SkillConfig
+from reskill_bench.reskill.skill_config import SkillConfig
 
 CHECKPOINT_FORMAT = "reskill-bench/skill-model"
 CHECKPOINT_VERSION = 1
