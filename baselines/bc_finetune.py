@@ -47,7 +47,7 @@ import torch
 from stable_baselines3 import PPO, SAC
 from torch import nn
 
-from reskill_bench.baselines.sb3 import PPOConfig, SACConfig, SB3Agent
+from reskill_bench.baselines.sb3 import SB3PPOConfig, SB3SACConfig, SB3Agent
 from reskill_bench.errors import UserError, close_matches, unknown_name
 from reskill_bench.methods import ArtifactSettings, ArtifactSpec, Method
 from reskill_bench.settings import check_setting_names, validate_settings
@@ -259,7 +259,7 @@ class BCFinetuneSettings:
 @dataclass(frozen=True)
 class BCFinetuneConfig:
     method: BCFinetuneSettings
-    rl_config: SACConfig | PPOConfig
+    rl_config: SB3SACConfig | SB3PPOConfig
 
 
 class BCFinetune(Method):
@@ -275,7 +275,7 @@ class BCFinetune(Method):
         settings = validate_settings(self.name, BCFinetuneSettings, mine)
         if settings.rl not in RL_ALGOS:
             raise unknown_name(f"rl of method {self.name}", settings.rl, RL_ALGOS)
-        rl_cls = SACConfig if settings.rl == "sac" else PPOConfig
+        rl_cls = SB3SACConfig if settings.rl == "sac" else SB3PPOConfig
         rl_over = {}
         for key, value in overrides.items():
             if "." not in key:

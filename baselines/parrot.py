@@ -40,7 +40,7 @@ import zuko
 from torch import Tensor, nn
 from torch.nn import functional as F
 
-from reskill_bench.baselines.sb3 import SACConfig, SB3Agent, flat_obs
+from reskill_bench.baselines.sb3 import SB3SACConfig, SB3Agent, flat_obs
 from reskill_bench.errors import UserError
 from reskill_bench.io import atomic_torch_save
 from reskill_bench.methods import ArtifactSettings, ArtifactSpec, Method
@@ -80,7 +80,7 @@ class ParrotFlowConfig:
 
 
 @dataclass
-class ParrotConfig(SACConfig):
+class ParrotConfig(SB3SACConfig):
     """PARROT's settings (``--set key=value``): the flow's (``flow_*``), the noise mapping's margin, and
     every SB3 SAC setting of the ``sac`` baseline (inherited: docs/methods.md's SAC values)."""
 
@@ -115,7 +115,7 @@ class ParrotConfig(SACConfig):
                                 edge=self.flow_edge, dither=self.flow_dither)
 
     def sac_kwargs(self) -> dict[str, Any]:
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(SACConfig) if f.name != "net_arch"}
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(SB3SACConfig) if f.name != "net_arch"}
 
 
 # -------------------------------------------------------------------------------------------------

@@ -134,7 +134,7 @@ class SB3Agent:
 
 
 @dataclass
-class PPOConfig:
+class SB3PPOConfig:
     """SB3 PPO; defaults follow docs/methods.md's PPO (2 x 256 ReLU, clip 0.2, gamma 0.99, lr 3e-4, minibatch 64)."""
 
     learning_rate: float = 3e-4
@@ -149,7 +149,7 @@ class PPOConfig:
 
 
 @dataclass
-class SACConfig:
+class SB3SACConfig:
     """SB3 SAC; docs/methods.md's SAC values (batch 256, gamma 0.99, tau 5e-3, lr 3e-4, 2 critics)."""
 
     learning_rate: float = 3e-4
@@ -166,9 +166,9 @@ class SACConfig:
 class SB3PPO(Method):
     name = "ppo"
     description = "PPO from scratch on atomic actions (Stable-Baselines3), obs = observation ++ goal"
-    config_class = PPOConfig
+    config_class = SB3PPOConfig
 
-    def check_config(self, config: PPOConfig, task=None) -> None:
+    def check_config(self, config: SB3PPOConfig, task=None) -> None:
         from reskill_bench.errors import UserError
 
         super().check_config(config, task)
@@ -176,7 +176,7 @@ class SB3PPO(Method):
             if getattr(config, name) < 2:
                 raise UserError(f"method {self.name}: setting {name} must be >= 2, got {getattr(config, name)}")
 
-    def build_agent(self, task, config: PPOConfig, seed, artifacts, env_fn):
+    def build_agent(self, task, config: SB3PPOConfig, seed, artifacts, env_fn):
         kw = asdict(config)
         arch = kw.pop("net_arch")
         model = PPO("MlpPolicy", FlatGoalObs(env_fn()), seed=seed, device="cpu", verbose=0,
@@ -187,9 +187,9 @@ class SB3PPO(Method):
 class SB3SAC(Method):
     name = "sac"
     description = "SAC from scratch on atomic actions (Stable-Baselines3), obs = observation ++ goal"
-    config_class = SACConfig
+    config_class = SB3SACConfig
 
-    def build_agent(self, task, config: SACConfig, seed, artifacts, env_fn):
+    def build_agent(self, task, config: SB3SACConfig, seed, artifacts, env_fn):
         kw = asdict(config)
         arch = kw.pop("net_arch")
         model = SAC("MlpPolicy", FlatGoalObs(env_fn()), seed=seed, device="cpu", verbose=0,
@@ -256,7 +256,7 @@ class HERAgent(SB3Agent):
 
 
 @dataclass
-class SACHERConfig(SACConfig):
+class SACHERConfig(SB3SACConfig):
     """SB3 SAC + HER: the SAC values above, plus HER's relabelling (4 sampled goals, the 'future' strategy)."""
 
     n_sampled_goal: int = 4

@@ -72,7 +72,7 @@ def _seeds(value: Any) -> int | list[int]:
 Seeds = Annotated[int | list[int], pydantic.PlainValidator(_seeds, json_schema_input_type=int | list[int])]
 
 
-class MethodEntry(_Strict):
+class SweepMethod(_Strict):
     """A row of the results: a base method (default: the row's own name) with setting overrides."""
 
     method: str | None = None
@@ -106,7 +106,7 @@ class SweepSpec(_Strict):
     name: str
     description: str = ""
     tasks: list[str] = pydantic.Field(min_length=1)
-    methods: dict[str, MethodEntry | None] = pydantic.Field(min_length=1)
+    methods: dict[str, SweepMethod | None] = pydantic.Field(min_length=1)
     seeds: Seeds = 1
     budget: Budget
     resources: Resources = Resources()
@@ -278,7 +278,7 @@ def _describe(exc: pydantic.ValidationError) -> str:
     # the deepest error: of a union (a profile name or a mapping) the branch the input was meant for.
     deepest = max(errors, key=lambda e: len(e["loc"]))
     err = next((e for e in errors if e["type"] == "extra_forbidden"), deepest)
-    loc = ".".join(str(p) for p in err["loc"] if p not in ("MethodEntry", "ArtifactsEntry", "str", "int",
+    loc = ".".join(str(p) for p in err["loc"] if p not in ("SweepMethod", "ArtifactsEntry", "str", "int",
                                                              "list[int]", "function-after"))
     if err["type"] == "extra_forbidden":
         parent_fields = _fields_at(err["loc"][:-1])
@@ -298,16 +298,16 @@ def _fields_at(loc: tuple) -> list[str]:
             continue
         field = getattr(model, "model_fields", {}).get(part)
         if field is None:
-            if part in ("MethodEntry",):
-                model = MethodEntry
+            if part in ("SweepMethod",):
+                model = SweepMethod
             elif part == "ArtifactsEntry":
                 model = ArtifactsEntry
             continue
         ann = field.annotation
-        model = next((m for m in (Budget, Resources, ArtifactsEntry, MethodEntry) if m is ann or
+        model = next((m for m in (Budget, Resources, ArtifactsEntry, SweepMethod) if m is ann or
                       m in getattr(ann, "__args__", ())), None)
         if part == "methods":
-            model = MethodEntry
+            model = SweepMethod
     return sorted(getattr(model, "model_fields", {})) if model is not None else []
 
 
@@ -322,7 +322,7 @@ def expand(spec: SweepSpec) -> list[Trial]:
     trials = []
     for task in spec.tasks:
         for label, entry in spec.methods.items():
-            entry = entry or MethodEntry()
+            entry = entry or SweepMethod()
             base = entry.method or label
             where = f"methods.{label}.method" if entry.method else f"methods.{label}"
             if ":" not in base and base not in methods:
