@@ -19,7 +19,7 @@ from reskill_bench.errors import UserError, os_error_line
 
 # Order here is the order `--help` lists the verbs in.
 COMMANDS = ["tasks", "methods", "collect", "export_minari", "train_skills", "skills_eval", "run", "sweep", "report",
-            "render", "bench"]
+            "render", "bench", "artifacts"]
 
 
 class OneLineParser(argparse.ArgumentParser):

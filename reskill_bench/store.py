@@ -28,11 +28,13 @@ Example::
 
 from __future__ import annotations
 
+import gzip
 import hashlib
 import json
 import os
 import shutil
 import socket
+import tarfile
 import tempfile
 import time
 from collections.abc import Callable, Mapping
@@ -44,11 +46,16 @@ import numpy as np
 from reskill_bench.errors import UserError
 from reskill_bench.io import current_umask
 
-__all__ = ["ArtifactStore", "canonical_json", "default_root", "MANIFEST", "ENV_VAR"]
+__all__ = ["ArtifactStore", "canonical_json", "default_root", "MANIFEST", "ENV_VAR", "ARCHIVE_SUFFIX"]
 
 ENV_VAR = "RESKILL_BENCH_CACHE"
 MANIFEST = "ARTIFACT.json"
 
+
+#: what ``export_artifact`` writes and ``import_artifact`` reads
+ARCHIVE_SUFFIX = ".tar.gz"
+#: an artifact's TensorBoard logs are a record of its build, not part of it: archives leave them out
+ARCHIVE_SKIP = ("tb",)
 
 #: a temporary build directory nothing has touched for this long is debris whoever made it
 STALE_TMP_AGE_S = 7 * 24 * 3600.0
@@ -203,6 +210,85 @@ class ArtifactStore:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
         return target
+
+    # -- moving artifacts between stores ------------------------------------------------------------
+    def export_artifact(self, kind: str, key: str, out_file: str | os.PathLike) -> Path:
+        """Write the complete artifact ``kind/key`` to ``out_file`` (a ``.tar.gz`` of ``<kind>/<key>/``
+        without its TensorBoard logs; members sorted, times zeroed, so the same artifact gives the same bytes).
+
+        Why: an artifact that is expensive or not bit-reproducible across machines (a trained skill model)
+        can be shipped with committed results and imported on a fresh machine, instead of rebuilt."""
+        src = self.path(kind, key)
+        if not self.exists(kind, key):
+            raise UserError(f"no complete {kind} artifact {key} in {self.root}")
+        out = Path(out_file)
+        if out.exists():
+            raise UserError(f"{out} exists; not overwriting it")
+        files = sorted(p for p in src.rglob("*") if p.is_file()
+                       and p.relative_to(src).parts[0] not in ARCHIVE_SKIP)
+        tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
+        try:
+            with open(tmp, "wb") as raw, gzip.GzipFile(filename="", fileobj=raw, mode="wb", mtime=0) as gz, \
+                    tarfile.open(fileobj=gz, mode="w") as tar:
+                for f in files:
+                    info = tar.gettarinfo(str(f), arcname=f"{kind}/{key}/{f.relative_to(src).as_posix()}")
+                    info.mtime, info.uid, info.gid, info.uname, info.gname, info.mode = 0, 0, 0, "", "", 0o644
+                    with open(f, "rb") as fh:
+                        tar.addfile(info, fh)
+            os.replace(tmp, out)
+        finally:
+            tmp.unlink(missing_ok=True)
+        return out
+
+    def import_artifact(self, archive: str | os.PathLike) -> tuple[str, str, bool]:
+        """Add the artifact in ``archive`` (written by :meth:`export_artifact`) to this store.
+
+        The manifest's key must be the key of its own kind, params and version, and the archive's folder
+        must be named by it: an archive whose contents do not match the key it claims is refused, so an
+        imported artifact is exactly what the store would have built under that key. An artifact already in
+        the store is left as it is. Returns (kind, key, whether it was imported now)."""
+        archive = Path(archive)
+        try:
+            tar = tarfile.open(archive, mode="r:gz")
+        except (OSError, tarfile.TarError) as exc:
+            raise UserError(f"cannot read artifact archive {archive}: {exc}") from None
+        with tar:
+            members = tar.getmembers()
+            tops = {tuple(Path(m.name).parts[:2]) for m in members}
+            if len(tops) != 1 or len(next(iter(tops))) != 2:
+                raise UserError(f"{archive} is not an artifact archive (expected one <kind>/<key>/ folder)")
+            kind, key = next(iter(tops))
+            _check_kind(kind)
+            if self.exists(kind, key):
+                return kind, key, False
+            parent = self.root / kind
+            parent.mkdir(parents=True, exist_ok=True)
+            tmp = Path(tempfile.mkdtemp(prefix=f".{key}.tmp-{os.getpid()}@{_host()}-", dir=parent))
+            try:
+                tar.extractall(tmp, filter="data")
+                unpacked = tmp / kind / key
+                try:
+                    manifest = json.loads((unpacked / MANIFEST).read_text())
+                except (OSError, ValueError) as exc:
+                    raise UserError(f"{archive}: no readable {MANIFEST} ({exc})") from None
+                claimed = manifest.get("key")
+                actual = self.key(manifest.get("kind", ""), manifest.get("params", {}), manifest.get("version", 1))
+                if manifest.get("kind") != kind or claimed != key or actual != key:
+                    raise UserError(f"{archive}: its manifest does not match its key (folder {kind}/{key}, manifest "
+                                    f"{manifest.get('kind')}/{claimed}, params hash to {actual}); refusing it")
+                os.chmod(unpacked, 0o777 & ~current_umask())
+                target = self.path(kind, key)
+                if target.exists() and not self.exists(kind, key):
+                    shutil.rmtree(target)  # a directory without a manifest is debris, not an artifact
+                try:
+                    os.rename(unpacked, target)
+                except OSError:
+                    if not self.exists(kind, key):
+                        raise
+                    return kind, key, False
+            finally:
+                shutil.rmtree(tmp, ignore_errors=True)
+        return kind, key, True
 
     def clean_partial(self, kind: str | None = None, older_than_s: float = 0.0) -> list[Path]:
         """Remove leftover temporary build directories (of dead builds) and manifest-less debris.

@@ -116,6 +116,9 @@ def describe(spec: SweepSpec, out_dir: Path, store) -> str:
     levels, users = artifact_levels(trials)
     n = sum(len(level) for level in levels)
     lines.append(f"artifacts: {n}")
+    shipped = sorted((out_dir / "artifacts").glob("*.tar.gz"))
+    if shipped:
+        lines.append(f"  ({len(shipped)} shipped in {out_dir / 'artifacts'}: imported before anything is built)")
     for level in levels:
         for a in level:
             mark = "exists" if a.exists(store) else "missing"
@@ -228,6 +231,7 @@ def _run_locked(spec, trials, out_dir: Path, cache: Path, address, parallel, pro
     try:
         check_cpus(threads, float(ray.cluster_resources().get("CPU", 0)), "the Ray cluster")
         store = ArtifactStore(cache)
+        import_shipped(out_dir, store, log)
         failed_artifacts = _build_artifacts(ray, pending, store, cache, result, log)
         _run_trials(ray, spec, pending, out_dir, cache, parallel, threads, result, failed_artifacts, progress,
                     log, tqdm)
@@ -238,6 +242,22 @@ def _run_locked(spec, trials, out_dir: Path, cache: Path, address, parallel, pro
         if started:
             ray.shutdown()
     return result
+
+
+def import_shipped(out_dir: Path, store, log) -> list[tuple[str, str]]:
+    """Import the artifact archives committed beside the results (``<out>/artifacts/*.tar.gz``, written by
+    ``reskill-bench artifacts export``) that the store lacks, so a fresh machine resumes a sweep with the very
+    artifacts its committed trials used instead of rebuilding them (a skill model trained on another CPU need
+    not be bit-identical). Each archive's key is checked against its manifest on import."""
+    from reskill_bench.store import ARCHIVE_SUFFIX
+
+    imported = []
+    for archive in sorted((out_dir / "artifacts").glob(f"*{ARCHIVE_SUFFIX}")):
+        kind, key, new = store.import_artifact(archive)
+        if new:
+            log(f"imported {kind} {key} from {archive}")
+            imported.append((kind, key))
+    return imported
 
 
 def _build_artifacts(ray, trials, store, cache: Path, result: SweepResult, log) -> dict[str, str]:

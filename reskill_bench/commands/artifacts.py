@@ -1,0 +1,51 @@
+"""``reskill-bench artifacts``: list the store's artifacts, export one to a file, import shipped ones."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+EXAMPLES = """examples:
+  reskill-bench artifacts list
+  reskill-bench artifacts export skill-model e5c6880ae80e9383 results/cpu-paper/artifacts/skills.tar.gz
+  reskill-bench artifacts import results/cpu-paper/artifacts/*.tar.gz
+
+An archive holds one artifact and its manifest; import checks that the manifest's parameters hash to the
+key it claims, so an imported artifact is exactly what this machine would have built under that key. A sweep
+imports the archives in <out>/artifacts/ itself before it builds anything.
+"""
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("artifacts", help="list, export and import built artifacts", epilog=EXAMPLES,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    verbs = p.add_subparsers(dest="artifacts_verb", metavar="ACTION", required=True)
+    ls = verbs.add_parser("list", help="the complete artifacts in the store")
+    ls.add_argument("--kind", help="only this kind (dataset, skill-model, ...)")
+    ex = verbs.add_parser("export", help="write one artifact to a .tar.gz (TensorBoard logs left out)")
+    ex.add_argument("kind")
+    ex.add_argument("key")
+    ex.add_argument("file", type=Path)
+    im = verbs.add_parser("import", help="add artifacts from .tar.gz files written by export")
+    im.add_argument("files", nargs="+", type=Path)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from reskill_bench.store import ArtifactStore
+
+    store = ArtifactStore()
+    if args.artifacts_verb == "list":
+        kinds = [args.kind] if args.kind else sorted(p.name for p in store.root.iterdir() if p.is_dir()) \
+            if store.root.is_dir() else []
+        for kind in kinds:
+            for key in store.list(kind):
+                print(f"{kind:<14} {key}  {store.path(kind, key)}")
+        return 0
+    if args.artifacts_verb == "export":
+        print(store.export_artifact(args.kind, args.key, args.file))
+        return 0
+    for f in args.files:
+        kind, key, new = store.import_artifact(f)
+        print(f"{'imported' if new else 'already present'}: {kind} {key} ({f})")
+    return 0
