@@ -1,0 +1,32 @@
+# The CPU sweep on the paper's claims: the three released-equivalent Fetch tasks (skills from
+# fetch-place-multigoal), ReSkill, its two ablations and every baseline, 3 seeds.
+#
+# Budget: 100k env steps a trial, chosen so the whole sweep fits about 16 core-hours on these machines.
+# Measured single-core speeds here (steps/s): reskill ~460, reskill-no-residual ~815, ppo ~440, sac-her /
+# parrot / bc-finetune (SAC, one update per env step) ~100-150, hac ~45-90. At 100k steps a (task, seed)
+# costs about 80 core-minutes (hac ~25, each SAC-based method ~13, the rest 2-4 each), so 9 of them
+# ~12 core-hours, plus the shared artifacts (one dataset, skill model, SPiRL model, PARROT flow and BC
+# policy, all from fetch-place-multigoal: ~1 core-hour from a fresh cache). 150k would need ~18.
+# What the budget rules out: asymptotic performance (the paper trains 1-2M steps a run) and any
+# steps-to-threshold ratio beyond 100k; the ladder's 1M-step rung 3 is the longer ReSkill run.
+#
+# Resumable from committed results on a fresh clone: complete trials are skipped; the dataset is rebuilt
+# byte-identically from its key; the trained models are imported from results/cpu-paper/artifacts/.
+name: cpu-paper
+description: Slippery Push, Table Cleanup, Pyramid Stack; ReSkill, ablations and every baseline; 3 seeds x 100k env steps
+tasks: [fetch-slippery-push, fetch-table-cleanup, fetch-pyramid-stack]
+methods:
+  reskill: {}
+  reskill-no-residual: {}
+  reskill-no-prior: {}
+  spirl: {}
+  parrot: {}
+  sac-her: {}
+  bc-finetune: {}
+  hac: {}
+  ppo: {}
+  scripted: {}
+seeds: 3
+budget: {env_steps: 100_000, eval_every: 10_000, eval_episodes: 20}
+resources: {cpus_per_trial: 1, max_retries: 1}
+artifacts: default
