@@ -164,3 +164,119 @@ def test_robosuite_friction_and_height_shifts():
     np.testing.assert_allclose(obs["desired_goal"], b + [0.0, 0.0, 0.045], atol=1e-3)
     place, _ = stock.reset(seed=0)
     assert obs["desired_goal"][2] - place["desired_goal"][2] > 0.04
+
+
+# --------------------------------------------------------------------------------------------------
+# robosuite-obstacle-pick-place: a fixed box across the middle of the cube-goal line
+# --------------------------------------------------------------------------------------------------
+def _obstacle_pose(env):
+    m, d, g = env.sim.model, env.sim.data, env.obstacle_geom()
+    return d.geom_xpos[g].copy(), d.geom_xmat[g].reshape(3, 3).copy(), m.geom_size[g].copy()
+
+
+def test_robosuite_obstacle_task_is_registered_like_the_other_downstream_tasks():
+    from reskill_bench.tasks.robosuite.env import OBS_DIM, SKILL_STATE_DIM
+
+    spec, demo = get_task("robosuite-obstacle-pick-place"), get_task("robosuite-pick-place")
+    assert "robosuite-obstacle-pick-place" in RS  # so the parametrised API/seeding test above runs on it too
+    assert spec.role == "downstream" and spec.skills_from == "robosuite-pick-place"
+    assert spec.demonstrators == ("robosuite-pick-place",)
+    assert (spec.horizon, spec.skill_horizon, spec.action_dim) == (demo.horizon, demo.skill_horizon, demo.action_dim)
+    assert spec.skill_state_dim == demo.skill_state_dim == SKILL_STATE_DIM
+    assert spec.obs_dim == OBS_DIM + 3  # the 15 shared numbers, then the obstacle's centre
+    env = spec.make()
+    obs, _ = env.reset(seed=4)
+    u = env.unwrapped
+    np.testing.assert_allclose(obs["observation"][OBS_DIM:], u.obstacle_position())
+    np.testing.assert_array_equal(u.skill_state(obs), np.r_[obs["observation"][:OBS_DIM], obs["desired_goal"]])
+
+
+def test_robosuite_obstacle_is_a_static_box_between_the_cube_and_the_goal():
+    from reskill_bench.tasks.robosuite.env import OBSTACLE_HALF_SIZE
+
+    env = get_task("robosuite-obstacle-pick-place").make().unwrapped
+    m, g = env.sim.model, env.obstacle_geom()
+    body = m.geom_bodyid[g]
+    assert m.geom_type[g] == 6 and m.geom_contype[g] and m.geom_conaffinity[g]  # a colliding mjGEOM_BOX
+    # static: no joint, welded to the world, not a mocap body
+    assert m.body_jntnum[body] == 0 and m.body_weldid[body] == 0 and m.body_mocapid[body] == -1
+    np.testing.assert_allclose(m.geom_size[g], OBSTACLE_HALF_SIZE)
+    plain = get_task("robosuite-pick-place").make().unwrapped.sim.model
+    assert not any((plain.geom_id2name(i) or "").startswith("obstacle") for i in range(plain.ngeom))
+    table_top = float(env.rs.table_offset[2])
+    cube_half_diagonal = float(np.hypot(*env.rs.cube.size[:2]))
+    for seed in range(8):
+        obs, _ = env.reset(seed=seed)
+        centre, rot, half = _obstacle_pose(env)
+        start, goal = env.rs.start, obs["desired_goal"]
+        seg = goal[:2] - start[:2]
+        length = float(np.linalg.norm(seg))
+        along = float(np.dot(centre[:2] - start[:2], seg)) / length ** 2
+        lateral = float(np.cross(seg / length, centre[:2] - start[:2]))
+        assert 0.4 < along < 0.6 and abs(lateral) < 1e-6, (seed, along, lateral)
+        assert abs(float(np.dot(rot[:2, 0], seg / length))) > 0.999  # thin along the line, wide across it
+        assert abs(rot[2, 2] - 1.0) < 1e-9  # upright
+        for p in (start, goal):  # footprint gap to the cube's start and to the goal: more than a cube's half-diagonal
+            local = rot[:2, :2].T @ (p[:2] - centre[:2])
+            gap = float(np.linalg.norm(np.maximum(np.abs(local) - half[:2], 0.0)))
+            assert gap > cube_half_diagonal + 0.01, (seed, gap)
+        assert abs(centre[2] - half[2] - table_top) < 1e-9  # standing on the table
+        assert obs["observation"][2] - (centre[2] + half[2]) > 0.15  # the gripper starts far above its top
+
+
+def test_robosuite_obstacle_reset_is_deterministic():
+    env = get_task("robosuite-obstacle-pick-place").make().unwrapped
+    env.reset(seed=7)
+    a = _obstacle_pose(env)
+    env.reset(seed=8)
+    b = _obstacle_pose(env)
+    env.reset(seed=7)
+    c = _obstacle_pose(env)
+    for x, z in zip(a, c):
+        np.testing.assert_array_equal(x, z)
+    assert not np.allclose(a[0], b[0])
+    # the obstacle's pose depends on the seed only, not on the instance (robosuite draws each instance's cube size)
+    other = get_task("robosuite-obstacle-pick-place").make().unwrapped
+    other.reset(seed=7)
+    for x, z in zip(a, _obstacle_pose(other)):
+        np.testing.assert_allclose(x, z, atol=1e-12)
+
+
+def test_robosuite_obstacle_stops_a_cube_driven_along_the_table():
+    env = get_task("robosuite-obstacle-pick-place").make().unwrapped
+    m, d, g = env.sim.model, env.sim.data, env.obstacle_geom()
+    cube_geoms = {m.geom_name2id(n) for n in env.rs.cube.contact_geoms}
+    cube_body = m.body_name2id(env.rs.cube.root_body)
+
+    def drive(collide: bool):
+        """Push the cube along the table towards the goal (1.2 N through its centre of mass) for 0.5 s."""
+        obs, _ = env.reset(seed=0)
+        start, goal = obs["achieved_goal"], obs["desired_goal"]
+        u = (goal[:2] - start[:2]) / np.linalg.norm(goal[:2] - start[:2])
+        m.geom_contype[g] = m.geom_conaffinity[g] = int(collide)
+        touched, furthest = False, 0.0
+        for _ in range(10):
+            d.xfrc_applied[cube_body, :2] = 1.2 * u
+            env.step(np.zeros(4))
+            furthest = max(furthest, float(np.dot(env.object_position()[:2] - start[:2], u)))
+            touched |= any({c.geom1, c.geom2} & cube_geoms and g in (c.geom1, c.geom2) for c in d.contact[:d.ncon])
+        return touched, furthest, float(np.linalg.norm(goal[:2] - start[:2]))
+
+    try:
+        touched, furthest, length = drive(True)
+        assert touched and furthest < length / 2, (furthest, length)  # stopped before the midpoint
+        touched, furthest, length = drive(False)  # the same push with the box made non-colliding
+        assert not touched and furthest > length / 2 + 0.05, (furthest, length)
+    finally:
+        m.geom_contype[g] = m.geom_conaffinity[g] = 1
+        d.xfrc_applied[:] = 0.0
+
+
+def test_robosuite_scripted_pick_place_lifts_the_cube_over_the_obstacle():
+    """The ``scripted`` row (the pick-and-place demonstrator, noise-free) on 10 seeded episodes: it carries the
+    cube over the box (seeds 0-9: 6-10 successes over 13 processes, which draw different cube sizes; the
+    misses fall on cube starts it also fails from on the plain task, see docs/tasks.md), so an impassable box would fail this."""
+    env = get_task("robosuite-obstacle-pick-place").make()
+    wins = [run_episode(env, get_demonstrator("robosuite-pick-place", noise=0.0), seed,
+                        np.random.default_rng(seed)).succeeded for seed in range(10)]
+    assert sum(wins) >= 4, wins

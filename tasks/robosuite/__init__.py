@@ -1,6 +1,6 @@
 """The robosuite port (Panda, OSC position control): Lift and a pick-and-place on Lift's scene as
-demonstration tasks with scripted demonstrators; Stack (a different placement height) and a low-friction
-pick-and-place downstream.
+demonstration tasks with scripted demonstrators; Stack (a different placement height), a low-friction
+pick-and-place and a pick-and-place over a fixed obstacle downstream.
 
 Every task: episode length 100 steps at 20 Hz, skill horizon 10 (so 10 skills an episode), skill state 18.
 ``robosuite`` itself loads only when a task is built.
@@ -36,6 +36,9 @@ ROBOSUITE_TASKS = (
           obs_dim=OBS_DIM + 3),
     _spec("robosuite-slippery-pick-place", "RobosuiteSlipperyPickPlaceEnv", "downstream", ("robosuite-pick-place",),
           "the pick-and-place with cube and table sliding friction x 0.25 (friction)", "robosuite-pick-place"),
+    _spec("robosuite-obstacle-pick-place", "RobosuiteObstaclePickPlaceEnv", "downstream", ("robosuite-pick-place",),
+          "the pick-and-place over a fixed 3 cm box across the middle of the cube-goal line (obstacle)",
+          "robosuite-pick-place", obs_dim=OBS_DIM + 3),
 )
 
 

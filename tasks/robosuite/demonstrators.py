@@ -7,7 +7,8 @@ subclasses only retune it for the Panda's OSC arm, which lags its target more th
 and for robosuite's smaller cubes (4 cm).
 
 * ``robosuite-lift``: grasp the cube and carry it to the goal 6 cm above its start (Lift succeeds above 4 cm).
-* ``robosuite-pick-place``: grasp, carry, put it down at the goal and let go (also Stack's scripted row).
+* ``robosuite-pick-place``: grasp, carry, put it down at the goal and let go (also the scripted row of
+  every robosuite downstream task: Stack, slippery, obstacle).
 """
 
 from __future__ import annotations

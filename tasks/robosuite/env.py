@@ -14,7 +14,8 @@ damped), so the action is 4-d like Fetch's: xyz in [-1, 1] (x 5 cm) and the grip
 
 Observation dict, the same first 15 numbers in every task so one skill model serves all of them:
 ``observation`` = eef position 3, cube position 3, cube minus eef 3, finger opening 2 (each finger's
-distance from the centre), cube quaternion 4 (w, x, y, z); tasks with a second cube append its position.
+distance from the centre), cube quaternion 4 (w, x, y, z); tasks with a second cube append its position, the
+obstacle task the obstacle's centre.
 ``achieved_goal`` = the cube position, ``desired_goal`` the task's goal. ``skill_state`` = the first 15
 numbers ++ desired goal (18).
 
@@ -40,6 +41,16 @@ OBS_DIM = 15
 SKILL_STATE_DIM = 18
 #: factor on the sliding friction of the cube and the table in the slippery task (Fetch: 1.0 -> 0.25)
 SLIPPERY_FRICTION_SCALE = 0.25
+#: the obstacle task's fixed box, half-sizes (m): 1 cm along the cube-goal line (2 cm thick), 7 cm across it
+#: (14 cm wide), 1.5 cm up (3 cm tall: above the 4 cm cube's centre of mass, so a cube pushed or carried low
+#: along the line jams against it; 2-4 cm below the cube's bottom where the pick-and-place demonstrator
+#: carries it over the middle of the line, 5-7 cm above the table: its carry_clearance lifts it 6 cm)
+OBSTACLE_HALF_SIZE = (0.01, 0.07, 0.015)
+#: the obstacle task's goal is at least this far (xy) from the cube (the pick-and-place: 8 cm), so the box at
+#: the midpoint stands at least 6 cm (face to centre) from the cube's start and from the goal: clear of the
+#: cube (half-diagonal at most 3.1 cm) and of the hand closing on it or letting go of it (the open fingers
+#: reach 6.2 cm along y from the hand's centre and brush the box in a few grasps; docs/tasks.md)
+OBSTACLE_GOAL_MIN_DIST = 0.14
 
 
 def osc_position_config() -> dict:
@@ -71,15 +82,19 @@ def _robosuite_class(name: str) -> type:
             goal_range = 0.15  # goal xy within +-15 cm of the table centre...
             goal_min_dist = 0.08  # ...and at least 8 cm from the cube
             goal = np.zeros(3)
+            start = np.zeros(3)
 
             def _reset_internal(self):
                 super()._reset_internal()
                 # The placement is in qpos only (not forwarded yet): read the cube's free joint.
                 start = np.array(self.sim.data.get_joint_qpos(self.cube.joints[0])[:3])
+                self.start = start
                 for _ in range(100):
                     xy = self.table_offset[:2] + self.rng.uniform(-self.goal_range, self.goal_range, 2)
                     if np.linalg.norm(xy - start[:2]) >= self.goal_min_dist:
                         break
+                else:
+                    raise RuntimeError(f"no goal {self.goal_min_dist} m from the cube in 100 draws")
                 # The cube's resting height on the table (its placement height is ~1 cm above, before it
                 # settles: a goal there is met only while the cube is held, never once it is put down).
                 self.goal = np.r_[xy, self.table_offset[2] + float(self.cube.size[2])]
@@ -89,6 +104,41 @@ def _robosuite_class(name: str) -> type:
                 return bool(np.linalg.norm(cube[:2] - self.goal[:2]) < 0.03 and abs(cube[2] - self.goal[2]) < 0.01)
 
         _CLASSES[name] = LiftPlace
+    elif name == "LiftPlaceObstacle":
+        from robosuite.models.objects import BoxObject
+
+        class LiftPlaceObstacle(_robosuite_class("LiftPlace")):
+            """LiftPlace with a fixed box on the table across the middle of the cube-goal segment.
+
+            The box is a body without joints (welded to the world: static, it collides but never moves),
+            merged into the MJCF before the model is compiled. Each reset writes its ``body_pos`` and
+            ``body_quat`` in the compiled model (robosuite's ``reset`` forwards right after), so a soft
+            reset moves it without recompiling.
+            """
+
+            goal_min_dist = OBSTACLE_GOAL_MIN_DIST
+            obstacle_half_size = OBSTACLE_HALF_SIZE
+
+            def _load_model(self):
+                super()._load_model()
+                self.obstacle = BoxObject(name="obstacle", size=list(self.obstacle_half_size), joints=None,
+                                          rgba=[0.4, 0.4, 0.45, 1.0])
+                self.model.merge_objects([self.obstacle])
+
+            def _setup_references(self):
+                super()._setup_references()
+                self.obstacle_body_id = self.sim.model.body_name2id(self.obstacle.root_body)
+
+            def _reset_internal(self):
+                super()._reset_internal()  # the cube's start and the goal
+                d = self.goal[:2] - self.start[:2]
+                yaw = float(np.arctan2(d[1], d[0]))  # the box's local x (its thickness) along the segment
+                mid = (self.start[:2] + self.goal[:2]) / 2.0
+                m = self.sim.model
+                m.body_pos[self.obstacle_body_id] = [mid[0], mid[1], self.table_offset[2] + self.obstacle_half_size[2]]
+                m.body_quat[self.obstacle_body_id] = [np.cos(yaw / 2.0), 0.0, 0.0, np.sin(yaw / 2.0)]
+
+        _CLASSES[name] = LiftPlaceObstacle
     else:
         _CLASSES[name] = REGISTERED_ENVS[name]
     return _CLASSES[name]
@@ -102,6 +152,8 @@ class RobosuiteTaskEnv(gym.Env):
     cube = "cube"
     #: the second cube appended to the observation (Stack's base), or None
     extra_cube: str | None = None
+    #: numbers appended after the cubes (see :meth:`_extra_obs`)
+    extra_obs_dim = 0
     friction_scale = 1.0
 
     def __init__(self, control_freq: int = CONTROL_FREQ, horizon: int = HORIZON, hard_reset: bool = False):
@@ -116,7 +168,7 @@ class RobosuiteTaskEnv(gym.Env):
         self._rs_obs = self.rs.reset()
         if self.friction_scale != 1.0:
             self._scale_friction(self.friction_scale)
-        n = OBS_DIM + (3 if self.extra_cube else 0)
+        n = OBS_DIM + (3 if self.extra_cube else 0) + self.extra_obs_dim
         self.observation_space = spaces.Dict({
             "observation": spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float64),
             "achieved_goal": spaces.Box(-np.inf, np.inf, shape=(3,), dtype=np.float64),
@@ -150,7 +202,12 @@ class RobosuiteTaskEnv(gym.Env):
         parts = [eef, cube, cube - eef, [q[0], -q[1]], self._wxyz(o[f"{self.cube}_quat"])]
         if self.extra_cube:
             parts.append(np.asarray(o[f"{self.extra_cube}_pos"], np.float64))
+        parts.extend(self._extra_obs())
         return {"observation": np.concatenate(parts), "achieved_goal": cube.copy(), "desired_goal": self.goal()}
+
+    def _extra_obs(self) -> list[np.ndarray]:
+        """Task-specific numbers appended to the observation (``extra_obs_dim`` of them)."""
+        return []
 
     @staticmethod
     def _wxyz(xyzw) -> np.ndarray:
@@ -232,6 +289,28 @@ class RobosuiteSlipperyPickPlaceEnv(RobosuitePickPlaceEnv):
     """The pick-and-place with the cube's and the table's sliding friction x 0.25."""
 
     friction_scale = SLIPPERY_FRICTION_SCALE
+
+
+class RobosuiteObstaclePickPlaceEnv(RobosuitePickPlaceEnv):
+    """The pick-and-place with a fixed box across the middle of the cube-goal line (2 x 14 x 3 cm).
+
+    The goal is the pick-and-place's draw, kept only at least 14 cm from the cube (see
+    :data:`OBSTACLE_GOAL_MIN_DIST`). The box's centre is appended to the observation (18 numbers); the skill
+    state is the pick-and-place's 18.
+    """
+
+    rs_env = "LiftPlaceObstacle"
+    extra_obs_dim = 3
+
+    def obstacle_geom(self) -> int:
+        """The obstacle's collision geom id."""
+        return self.sim.model.geom_name2id(self.rs.obstacle.contact_geoms[0])
+
+    def obstacle_position(self) -> np.ndarray:
+        return np.asarray(self.sim.data.body_xpos[self.rs.obstacle_body_id], np.float64).copy()
+
+    def _extra_obs(self):
+        return [self.obstacle_position()]
 
 
 class RobosuiteStackEnv(RobosuiteTaskEnv):
