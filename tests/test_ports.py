@@ -78,6 +78,19 @@ def test_robosuite_task_api_seeding(name):
     _check_api(spec.make(), spec, 3)
 
 
+def test_robosuite_instances_build_the_same_scene():
+    """robosuite samples the cube's size once per instance: two instances (as two worker processes build
+    them) must give the same episode for the same seed, or datasets would not reproduce."""
+    a, b = (get_task("robosuite-pick-place").make() for _ in range(2))
+    cube = a.unwrapped.rs.cube.root_body
+    sizes = [e.unwrapped.sim.model.geom_size[e.unwrapped.sim.model.body_geomadr[
+        e.unwrapped.sim.model.body_name2id(cube)]].copy() for e in (a, b)]
+    np.testing.assert_array_equal(sizes[0], sizes[1])
+    obs_a, obs_b = a.reset(seed=11)[0], b.reset(seed=11)[0]
+    for key in obs_a:
+        np.testing.assert_array_equal(obs_a[key], obs_b[key])
+
+
 def test_robosuite_horizon_becomes_truncation_not_termination():
     env = get_task("robosuite-lift").make()
     env.reset(seed=0)

@@ -5,7 +5,8 @@ and control as robosuite ships them: no renderer, no offscreen renderer, no came
 control (robosuite's default; the OSC controller and the 500 Hz physics are unchanged), a soft reset
 (``hard_reset=False``: the compiled model is reused instead of re-parsed from XML at every reset, which
 costs over a second) and no joint initialisation noise (robosuite draws it from the global NumPy generator,
-which would make seeded resets irreproducible).
+which would make seeded resets irreproducible). The instance itself is built with a fixed seed, so the
+object sizes robosuite samples at construction are the same in every process.
 
 Controller: robosuite's ``BASIC`` composite config for the Panda with the arm part switched to
 ``OSC_POSITION`` (robosuite's own part config: a delta of at most 5 cm per action unit, kp 150, critically
@@ -164,6 +165,10 @@ class RobosuiteTaskEnv(gym.Env):
             has_renderer=False, has_offscreen_renderer=False, use_camera_obs=False, use_object_obs=True,
             reward_shaping=False, control_freq=control_freq, horizon=self.horizon, ignore_done=False,
             hard_reset=hard_reset,
+            # robosuite draws the cube's size (2.0-2.2 cm half-sides) once per instance from env.rng, which
+            # is unseeded by default: a fixed seed makes every instance's scene the same, so seeded episodes
+            # (and the datasets collected from them) reproduce across processes. Resets re-seed env.rng.
+            seed=0,
         )
         self._rs_obs = self.rs.reset()
         if self.friction_scale != 1.0:
