@@ -25,7 +25,8 @@ Transitions (rewards -1 / 0, 0 and terminal when the level's goal is reached):
   subgoal, reward -H, terminal: its value target is -H with no bootstrap).
 
 Learners: DDPG per level without target networks (as the original; the critic is bounded instead): actor
-and critic are 3 x 64 ReLU MLPs, the critic's output is ``-H * sigmoid(.)`` so Q lies in [-H, 0]; gamma
+and critic are 3 x 64 ReLU MLPs; Q lies in [-H, 0], kept there by clipping the critic's targets (the original
+bounds the output with ``-H * sigmoid(.)``, ``critic_bound=sigmoid``, which saturates here); gamma
 0.98, Adam lr 1e-3, batch 1024, 40 updates per level after each episode. Exploration: with probability 0.2
 a uniform random action/subgoal, else the actor's output plus Gaussian noise (0.1 of the half-range).
 
@@ -198,7 +199,7 @@ class Level(nn.Module):
         self.critic = mlp(obs_dim + goal_dim + action_dim, 1, config.hidden, config.layers)
         self.register_buffer("a_centre", torch.as_tensor((action_high + action_low) / 2, dtype=torch.float32))
         self.register_buffer("a_half", torch.as_tensor((action_high - action_low) / 2, dtype=torch.float32))
-        self.H, self.gamma = H, config.gamma
+        self.H, self.gamma, self.critic_bound = H, config.gamma, config.critic_bound
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.lr)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.lr)
 
@@ -206,13 +207,20 @@ class Level(nn.Module):
         return self.a_centre + self.a_half * torch.tanh(self.actor(torch.cat([obs, goal], -1)))
 
     def q(self, obs: torch.Tensor, goal: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        # Q of a -1-per-step reward over at most H steps lies in [-H, 0]: bound it there.
-        return -self.H * torch.sigmoid(self.critic(torch.cat([obs, goal, action], -1)))
+        x = self.critic(torch.cat([obs, goal, action], -1))
+        # Q of a -1-per-step reward over at most H steps lies in [-H, 0]. The original bounds the critic's
+        # output with -H * sigmoid; "clipped" bounds the targets instead (see HACConfig.critic_bound).
+        return -self.H * torch.sigmoid(x) if self.critic_bound == "sigmoid" else x
+
+    @torch.no_grad()
+    def target(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The critic's regression target r + gamma (1 - done) Q(s', pi(s')), in [-H, 0]."""
+        next_q = self.q(batch["next_obs"], batch["goal"], self.pi(batch["next_obs"], batch["goal"]))
+        target = batch["reward"] + self.gamma * (1.0 - batch["done"]) * next_q
+        return target.clamp(-float(self.H), 0.0) if self.critic_bound == "clipped" else target
 
     def update(self, batch: dict[str, torch.Tensor]) -> tuple[float, float]:
-        with torch.no_grad():
-            next_q = self.q(batch["next_obs"], batch["goal"], self.pi(batch["next_obs"], batch["goal"]))
-            target = batch["reward"] + self.gamma * (1.0 - batch["done"]) * next_q
+        target = self.target(batch)
         critic_loss = ((self.q(batch["obs"], batch["goal"], batch["action"]) - target) ** 2).mean()
         self.critic_opt.zero_grad()
         critic_loss.backward()
@@ -245,6 +253,13 @@ class HACConfig:
     action_noise: float = 0.1  # Gaussian std, as a fraction of the action half-range
     subgoal_noise: float = 0.1  # Gaussian std, as a fraction of the subgoal half-range
     buffer_size: int = 1_000_000  # per level
+    #: how Q is kept in [-H, 0]: "sigmoid" = the original's -H * sigmoid(critic output); "clipped" = a linear
+    #: output trained on targets clipped to [-H, 0] (as HER implementations clip returns). The sigmoid
+    #: saturated on the ladder's FetchReach rung: every transition that reaches its goal has target 0, which a
+    #: sigmoid only reaches at -inf, so the output is driven into the flat tail, where it and the actor get no
+    #: gradient (low-level actor loss 1e-27, critic loss stuck at exact fractions of 1/512: predictions of
+    #: exactly 0 against targets of -1 or 0), and success stayed 0.0 for 40k env steps on both seeds.
+    critic_bound: str = "clipped"
 
 
 def auto_H(horizon: int) -> int:
@@ -426,6 +441,8 @@ class HAC(Method):
 
     def check_config(self, config: HACConfig, task=None) -> None:
         super().check_config(config, task)
+        if config.critic_bound not in ("clipped", "sigmoid"):
+            raise UserError(f"method hac: critic_bound must be clipped or sigmoid, got {config.critic_bound!r}")
         if config.H < 0 or config.H == 1:
             raise UserError(f"method hac: H must be >= 2 (or 0 for auto), got {config.H}")
         for name in ("subgoal_test_prob", "random_action_prob"):

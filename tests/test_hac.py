@@ -121,13 +121,25 @@ def test_subgoal_testing_penalises_missed_tested_subgoals_and_acts_greedily(monk
             assert n_pen == 0 and calls["low"] == 100
 
 
-def test_critic_is_bounded_to_minus_H_zero():
-    agent = make_agent()
-    with torch.no_grad():
-        for level, gdim, adim in ((agent.low, 6, 4), (agent.high, 3, 6)):
-            for scale in (1.0, 1e3):
-                q = level.q(torch.randn(256, 25) * scale, torch.randn(256, gdim) * scale,
-                            torch.randn(256, adim) * scale)
+@pytest.mark.parametrize("bound", ["clipped", "sigmoid"])
+def test_value_targets_are_bounded_to_minus_H_zero(bound):
+    """Q of a -1-per-step reward over at most H steps lies in [-H, 0]: the sigmoid critic's output is bounded;
+    the clipped critic's targets are, even when its weights put its raw output far outside the range."""
+    agent = make_agent(critic_bound=bound)
+    for level, gdim, adim in ((agent.low, 6, 4), (agent.high, 3, 6)):
+        with torch.no_grad():
+            for p in level.critic.parameters():
+                p.mul_(30.0)
+        for scale in (1.0, 1e3):
+            batch = {"obs": torch.randn(256, 25) * scale, "goal": torch.randn(256, gdim) * scale,
+                     "action": torch.randn(256, adim) * scale, "next_obs": torch.randn(256, 25) * scale,
+                     "reward": -torch.randint(0, 2, (256, 1)).float(), "done": torch.randint(0, 2, (256, 1)).float()}
+            if bound == "clipped":
+                target = level.target(batch)
+                assert target.shape == (256, 1) and target.min() >= -agent.H and target.max() <= 0.0
+            else:
+                with torch.no_grad():
+                    q = level.q(batch["obs"], batch["goal"], batch["action"])
                 assert q.min() >= -agent.H and q.max() <= 0.0
 
 
@@ -184,7 +196,7 @@ def test_run_trial_checkpoints_and_resumes(tmp_path, capsys):
 def test_bad_settings_are_user_errors():
     from reskill_bench.errors import UserError
 
-    for bad in ({"H": 1}, {"subgoal_test_prob": 1.5}, {"n_hindsight_goals": 0}):
+    for bad in ({"H": 1}, {"subgoal_test_prob": 1.5}, {"n_hindsight_goals": 0}, {"critic_bound": "tanh"}):
         method = get_method("hac")
         with pytest.raises(UserError, match="method hac"):
             method.check_config(method.make_config(bad))
