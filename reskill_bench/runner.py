@@ -131,8 +131,7 @@ def evaluate(agent, env, episodes: int, seed_base: int = EVAL_SEED_BASE) -> dict
     successes, returns, lengths = [], [], []
     for i in range(episodes):
         obs, _ = env.reset(seed=seed_base + i)
-        if hasattr(agent, "reset_episode"):
-            agent.reset_episode()
+        agent.reset_episode()
         done, ret, n, info = False, 0.0, 0, {}
         while not done:
             obs, reward, terminated, truncated, info = env.step(agent.act(obs, deterministic=True))
