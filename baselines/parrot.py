@@ -42,7 +42,7 @@ from torch.nn import functional as F
 
 from reskill_bench.baselines.sb3 import SB3SACConfig, SB3Agent, flat_obs
 from reskill_bench.errors import UserError
-from reskill_bench.io import atomic_torch_save
+from reskill_bench.io import atomic_torch_save, load_checkpoint
 from reskill_bench.methods import ArtifactSettings, ArtifactSpec, Method
 
 FLOW_KIND = "parrot-flow"
@@ -197,12 +197,7 @@ def load_flow(path: str | os.PathLike) -> ParrotFlow:
     path = Path(path)
     if path.is_dir():
         path = path / FLOW_FILE
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # noqa: BLE001
-        raise UserError(f"{str(path)!r} is not a readable PARROT flow ({type(exc).__name__})") from None
-    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
-        raise UserError(f"{str(path)!r} is not a reskill-bench PARROT flow")
+    payload = load_checkpoint(path, CHECKPOINT_FORMAT, "PARROT flow")
     flow = ParrotFlow(ParrotFlowConfig.from_dict(payload["config"]), payload["state_dim"], payload["action_dim"])
     flow.load_state_dict(payload["state_dict"])
     flow.meta = dict(payload.get("meta") or {})

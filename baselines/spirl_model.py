@@ -25,7 +25,7 @@ from torch import Tensor, nn
 
 from reskill_bench.agents.nets import mlp as _mlp
 from reskill_bench.errors import UserError
-from reskill_bench.io import atomic_torch_save
+from reskill_bench.io import atomic_torch_save, load_checkpoint
 
 MODEL_KIND = "spirl-model"
 MODEL_FILE = "model.pt"
@@ -157,12 +157,7 @@ def load_spirl_model(path: str | os.PathLike) -> SpirlModel:
     path = Path(path)
     if path.is_dir():
         path = path / MODEL_FILE
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # noqa: BLE001  (torch raises many types for torn or foreign files)
-        raise UserError(f"{str(path)!r} is not a readable SPiRL model ({type(exc).__name__})") from None
-    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
-        raise UserError(f"{str(path)!r} is not a reskill-bench SPiRL model")
+    payload = load_checkpoint(path, CHECKPOINT_FORMAT, "SPiRL model")
     model = SpirlModel(SpirlSkillConfig.from_dict(payload["config"]), payload["state_dim"], payload["action_dim"])
     model.load_state_dict(payload["state_dict"])
     model.meta = dict(payload.get("meta") or {})

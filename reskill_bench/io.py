@@ -66,6 +66,24 @@ def atomic_torch_save(obj: Any, path: str | os.PathLike) -> Path:
     return Path(path)
 
 
+def load_checkpoint(path: str | os.PathLike, fmt: str, what: str) -> dict[str, Any]:
+    """A tensor-only checkpoint dict (``torch.load(weights_only=True)``) whose ``format`` is ``fmt``; a torn,
+    foreign or unreadable file is one :class:`~reskill_bench.errors.UserError` naming ``what`` it should be."""
+    import torch
+
+    from reskill_bench.errors import UserError
+
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001
+        # torch raises many types for a torn or foreign file (UnpicklingError, RuntimeError, EOFError,
+        # BadZipFile, ...); every one of them means the same thing to the user.
+        raise UserError(f"{str(path)!r} is not a readable {what} ({type(exc).__name__})") from None
+    if not isinstance(payload, dict) or payload.get("format") != fmt:
+        raise UserError(f"{str(path)!r} is not a reskill-bench {what}")
+    return payload
+
+
 def atomic_copy(src: str | os.PathLike, dst: str | os.PathLike) -> None:
     """Copy ``src`` over ``dst`` atomically."""
     atomic_write_bytes(dst, Path(src).read_bytes())

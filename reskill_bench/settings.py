@@ -23,7 +23,7 @@ import yaml
 
 from reskill_bench.errors import UserError, close_matches
 
-__all__ = ["apply_settings", "check_setting_names", "config_from_dict", "parse_settings", "refuse_booleans",
+__all__ = ["apply_settings", "check_setting_names", "parse_settings", "refuse_booleans",
            "setting_paths", "validate_settings"]
 
 
@@ -76,7 +76,7 @@ def _number_type(hint: Any) -> type | None:
     return None
 
 
-def _coerce_text(key: str, text: str, hint: Any) -> Any:
+def _coerce_text(text: str, hint: Any) -> Any:
     """A string value for a typed field, as a command line types it."""
     low = text.strip().lower()
     if _accepts_none(hint) and low in ("none", "null", ""):
@@ -168,25 +168,8 @@ def apply_settings(method: str, config_class: type, overrides: Mapping[str, Any]
             node = node.setdefault(group, {})
             cls = _dataclass_of(_hints(cls)[group])
         hint = _hints(cls)[leaf]
-        node[leaf] = _coerce_text(key, value, hint) if isinstance(value, str) else value
+        node[leaf] = _coerce_text(value, hint) if isinstance(value, str) else value
     return validate_settings(method, config_class, values)
-
-
-def config_from_dict(method: str, config_class: type, values: Mapping[str, Any]) -> Any:
-    """A config from a complete nested dict (a checkpoint's record of it), refusing unknown fields."""
-    _check_fields(method, config_class, values)
-    return validate_settings(method, config_class, values)
-
-
-def _check_fields(method: str, cls: type, values: Mapping[str, Any], prefix: str = "") -> None:
-    hints = _hints(cls)
-    unknown = sorted(set(values) - set(hints))
-    if unknown:
-        raise UserError(f"method {method}: unknown config field(s) {', '.join(prefix + u for u in unknown)}")
-    for name, value in values.items():
-        sub = _dataclass_of(hints[name])
-        if sub is not None and isinstance(value, Mapping):
-            _check_fields(method, sub, value, f"{prefix}{name}.")
 
 
 def parse_settings(pairs: list[str] | None) -> dict[str, Any]:

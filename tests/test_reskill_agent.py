@@ -19,7 +19,7 @@ from reskill_bench.reskill.agent import make_reskill_agent
 from reskill_bench.reskill.config import (
     METHOD_OVERRIDES, PAPER, RELEASED, ReSkillConfig, gate_weight, get_reskill_config,
 )
-from reskill_bench.settings import config_from_dict
+from reskill_bench.settings import apply_settings
 from reskill_bench.errors import UserError
 from reskill_bench.tasks import get_task
 
@@ -107,7 +107,7 @@ def test_configs_and_overrides():
                                                  "res.target_kl": "none", "res.hidden_sizes": "64,64"})
     assert (cfg.residual, cfg.hl.clip_ratio, cfg.prior, cfg.res.target_kl, cfg.res.hidden_sizes) == \
         (True, 0.3, "none", None, (64, 64))
-    assert config_from_dict("reskill", ReSkillConfig, dataclasses.asdict(cfg)) == cfg
+    assert apply_settings("reskill", ReSkillConfig, {}, base=dataclasses.asdict(cfg)) == cfg
     # Without a residual its settings are fixed, so they cannot change the ablation's config (or trial hash).
     plain = get_reskill_config("paper", overrides={"residual": "false"})
     tuned = get_reskill_config("paper", overrides={"residual": "false", "res.hidden_sizes": "64,64",

@@ -22,7 +22,7 @@ from torch import Tensor, nn
 
 from reskill_bench.agents.nets import mlp as _mlp
 from reskill_bench.errors import UserError
-from reskill_bench.io import atomic_torch_save
+from reskill_bench.io import atomic_torch_save, load_checkpoint
 from reskill_bench.reskill.skill_config import SkillConfig
 
 CHECKPOINT_FORMAT = "reskill-bench/skill-model"
@@ -183,14 +183,7 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise UserError(f"skill model {str(path)!r} does not exist")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # noqa: BLE001
-        # torch raises many types for a torn or foreign file (UnpicklingError, RuntimeError, EOFError,
-        # BadZipFile, ...); every one of them means the same thing to the user.
-        raise UserError(f"{str(path)!r} is not a readable skill-model checkpoint ({type(exc).__name__})") from None
-    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
-        raise UserError(f"{str(path)!r} is not a reskill-bench skill-model checkpoint")
+    payload = load_checkpoint(path, CHECKPOINT_FORMAT, "skill-model checkpoint")
     if payload.get("version") != CHECKPOINT_VERSION:
         raise UserError(f"{str(path)!r}: checkpoint version {payload.get('version')!r} is not supported "
                         f"(this harness reads version {CHECKPOINT_VERSION})")

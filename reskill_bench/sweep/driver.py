@@ -116,7 +116,9 @@ def describe(spec: SweepSpec, out_dir: Path, store) -> str:
     levels, users = artifact_levels(trials)
     n = sum(len(level) for level in levels)
     lines.append(f"artifacts: {n}")
-    shipped = sorted((out_dir / "artifacts").glob("*.tar.gz"))
+    from reskill_bench.store import ARCHIVE_SUFFIX
+
+    shipped = sorted((out_dir / "artifacts").glob(f"*{ARCHIVE_SUFFIX}"))
     if shipped:
         lines.append(f"  ({len(shipped)} shipped in {out_dir / 'artifacts'}: imported before anything is built)")
     for level in levels:
