@@ -327,15 +327,17 @@ def test_with_the_real_skill_model_class(preset):
                 layer.running_var.uniform_(0.5, 2.0)
     agent = make_reskill_agent(TASK.make, model, small_config(), seed=0)
     assert agent._norm_kind == "model"
-    # the NumPy copies of normalise/decode are in use and agree with the model
-    assert agent._np_normalize is not None and agent._np_decode is not None
+    # the NumPy copies of normalise/decode and the flow's inverse are in use and agree with the model
+    assert agent._np_normalize is not None and agent._np_decode is not None and agent._np_prior_to_z is not None
     rng = np.random.default_rng(0)
     for _ in range(5):
         z, s = rng.normal(size=4).astype(np.float32), rng.normal(size=28).astype(np.float32) + 0.5
         with torch.no_grad():
             ref = model.decode(torch.from_numpy(z)[None], torch.from_numpy(s)[None])[0].numpy()
             ref_n = model.normalize(torch.from_numpy(s)).numpy()
+            ref_z = model.prior_to_z(torch.from_numpy(z)[None], torch.from_numpy(s)[None])[0].numpy()
         np.testing.assert_allclose(agent._decode(z, s), ref, atol=1e-6)
+        np.testing.assert_allclose(agent._to_z(z, s), ref_z, atol=1e-5)
         np.testing.assert_allclose(agent.normalize_state(s), np.clip(ref_n, -10, 10), atol=1e-5)
     agent.learn(220)
     m = agent.metrics()

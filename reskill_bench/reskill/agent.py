@@ -41,7 +41,8 @@ import torch
 from reskill_bench.agents.ppo import PPO, RolloutBuffer
 from reskill_bench.agents.skill_agent import OpenSkill, SkillAgent
 from reskill_bench.reskill.config import ReSkillConfig, gate_weight
-from reskill_bench.reskill.inference import RunningMeanStd, numpy_decoder, numpy_state_normalizer
+from reskill_bench.reskill.inference import (RunningMeanStd, numpy_decoder, numpy_prior_inverse,
+                                             numpy_state_normalizer)
 
 _OBS_CLIP = 10.0  # normalised policy inputs are clipped to +-10 (a shifted task can leave the data's range)
 
@@ -98,6 +99,8 @@ class ReSkillAgent(SkillAgent):
         # NumPy fast paths for the per-step calls into the skill model (None: call the model itself)
         self._np_normalize = numpy_state_normalizer(skill_model) if self._norm_kind == "model" else None
         self._np_decode = numpy_decoder(skill_model, numpy_state_normalizer(skill_model))
+        self._np_prior_to_z = (numpy_prior_inverse(skill_model, numpy_state_normalizer(skill_model))
+                               if config.prior == "flow" else None)
 
         hl_seed, res_seed = (int(s) for s in np.random.SeedSequence([self.seed, 0xA6E47]).generate_state(2))
         self.hl = PPO(self.ds, self.dz, config.hl, seed=hl_seed % 2**31)
@@ -160,6 +163,8 @@ class ReSkillAgent(SkillAgent):
     def _to_z(self, g: np.ndarray, s0: np.ndarray) -> np.ndarray:
         if self.config.prior == "none":
             return g.astype(np.float32)
+        if self._np_prior_to_z is not None:
+            return self._np_prior_to_z(g, s0)
         z = self.skill_model.prior_to_z(torch.from_numpy(g).unsqueeze(0), torch.from_numpy(s0).unsqueeze(0))
         return z[0].numpy().astype(np.float32)
 
@@ -198,7 +203,8 @@ class ReSkillAgent(SkillAgent):
         sk.reward += reward
         self._observe(obs)
         if sk.track:
-            moved = float(np.linalg.norm(self.env.unwrapped.object_position(cfg.object_name) - sk.obj_start))
+            d = self.env.unwrapped.object_position(cfg.object_name) - sk.obj_start
+            moved = math.sqrt(float(d @ d))
             sk.obj_moved = max(sk.obj_moved, moved)
 
         cut = truncated and not terminated  # the time limit: bootstrap it, or end the finite-horizon return

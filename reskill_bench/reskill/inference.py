@@ -115,3 +115,77 @@ def numpy_decoder(model: torch.nn.Module, normalize) -> Callable[[np.ndarray, np
     except ValueError:  # shapes that do not chain: not the decode formula assumed here
         ok = False
     return decode if ok else None
+
+
+def _numpy_mlp(seq: torch.nn.Module) -> list[tuple[np.ndarray, np.ndarray]] | None:
+    """(W^T, b) per layer of a Linear / ReLU / Linear ... stack with ReLU between all layers, else None."""
+    if not isinstance(seq, torch.nn.Sequential):
+        return None
+    layers, expect_linear = [], True
+    for m in seq:
+        weight, bias = getattr(m, "weight", None), getattr(m, "bias", None)
+        if expect_linear and isinstance(weight, torch.Tensor) and weight.dim() == 2 and isinstance(bias, torch.Tensor):
+            layers.append((weight.detach().numpy().T.copy(), bias.detach().numpy().copy()))
+        elif not expect_linear and isinstance(m, torch.nn.ReLU):
+            pass
+        else:
+            return None
+        expect_linear = not expect_linear
+    return layers if layers and not expect_linear else None
+
+
+def numpy_prior_inverse(model: torch.nn.Module, normalize) -> Callable[[np.ndarray, np.ndarray], np.ndarray] | None:
+    """A NumPy copy of ``model.prior_to_z`` for the harness's skill model: the inverse of its zuko RealNVP
+    (affine couplings whose conditioner is a ReLU MLP of the kept half ++ the normalised state).
+
+    Why: the high level maps every skill it picks through the flow's inverse, at batch 1, where zuko's lazy
+    transforms cost ~3 ms a call against ~0.1 ms of arithmetic. Each coupling inverts
+    ``x_b = (y_b - shift) / exp(log_scale)``, with ``(shift, a)`` interleaved in the conditioner's output and
+    ``log_scale = a / (1 + |a / log(slope)|)`` (zuko's bounded affine). Checked against ``model.prior_to_z``
+    on random inputs when built; any other flow (or a mismatch) gets None and the agent calls the model.
+    """
+    prior = getattr(model, "prior", None)
+    transforms = getattr(getattr(prior, "transform", None), "transforms", None)
+    if normalize is None or transforms is None or len(transforms) == 0:
+        return None
+    try:
+        from zuko.transforms import MonotonicAffineTransform
+    except ImportError:
+        return None
+    slope = MonotonicAffineTransform.__init__.__defaults__[0]  # the minimum slope zuko bounds the scale by
+    couplings = []
+    for t in transforms:
+        mask = getattr(t, "mask", None)
+        mlp = _numpy_mlp(getattr(t, "hyper", None))
+        if (mlp is None or not isinstance(mask, torch.Tensor) or getattr(t, "univariate", None)
+                is not MonotonicAffineTransform or tuple(getattr(t, "shapes", ())) != ((), ())):
+            return None
+        m = mask.numpy().astype(bool)
+        couplings.append((np.flatnonzero(m), np.flatnonzero(~m), mlp))
+    log_slope = float(np.log(slope))
+
+    def prior_to_z(g: np.ndarray, s0: np.ndarray) -> np.ndarray:
+        c = normalize(s0).astype(np.float32)
+        y = np.array(g, dtype=np.float32)
+        for idx_a, idx_b, mlp in reversed(couplings):  # the composed flow, inverted: last coupling first
+            h = np.concatenate([y[..., idx_a], c], axis=-1)
+            for i, (w, b) in enumerate(mlp):
+                h = h @ w + b
+                if i < len(mlp) - 1:
+                    h = np.maximum(h, 0.0)
+            shift, a = h[..., 0::2], h[..., 1::2]
+            log_scale = a / (1.0 + np.abs(a / log_slope))
+            y[..., idx_b] = (y[..., idx_b] - shift) / np.exp(log_scale)
+        return y
+
+    rng = np.random.default_rng(2)
+    gs = rng.normal(size=(16, int(model.z_dim))).astype(np.float32)
+    ss = (rng.normal(size=(16, int(model.state_dim))) * model.state_std.numpy() + model.state_mean.numpy())
+    ss = ss.astype(np.float32)
+    try:
+        with torch.no_grad():
+            ref = model.prior_to_z(torch.from_numpy(gs), torch.from_numpy(ss)).numpy()
+        ok = ref.shape == gs.shape and np.allclose(prior_to_z(gs, ss), ref, atol=1e-5, rtol=1e-5)
+    except (ValueError, RuntimeError):  # shapes that do not chain: not the flow assumed here
+        ok = False
+    return prior_to_z if ok else None

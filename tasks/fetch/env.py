@@ -277,4 +277,6 @@ class FetchTaskEnv(MujocoFetchEnv):
         mujoco.mj_forward(self.model, self.data)
 
     def object_position(self, name: str = "object0") -> np.ndarray:
+        if name == "object0":  # the per-step case (ReSkill's meaningful-skill count): no name lookup
+            return self.data.site_xpos[self._object_site].copy()
         return self.data.site(name).xpos.copy()
