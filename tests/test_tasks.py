@@ -266,3 +266,29 @@ def test_demonstration_goals_follow_the_released_sampling():
     assert np.all(np.abs(d[:, 0]) <= 0.15 + 1e-9) and np.all(np.abs(d[:, 1]) <= 0.5 + 1e-9)
     assert np.abs(d[:, 1]).max() > 0.3  # the extra +-0.35 in y is there
     assert np.all(np.linalg.norm(obj[:, :2] - goal[:, :2], axis=1) >= 0.05 - 1e-9)
+
+
+def test_stage_profile_splits_the_mujoco_step():
+    from reskill_bench.bench.env_speed import stage_profile
+
+    env = get_task("fetch-complex-hook").make()  # switches compiled models at reset: read data each step
+    env.reset(seed=0)
+    p = stage_profile(env, 120, np.random.default_rng(0))
+    assert p["mj_step ms"] > 0
+    assert 0 < p["collision ms"] < p["mj_step ms"] and 0 < p["constraint solver ms"] < p["mj_step ms"]
+    assert p["contacts"] > 0 and p["constraint rows"] >= p["contacts"]  # each contact has >= 1 row
+    import mujoco
+    assert mujoco.get_mjcb_time() is None  # the timer callback is put back
+
+    class NoMuJoCo:
+        unwrapped = object()
+
+    with pytest.raises(TypeError, match="no MuJoCo model"):
+        stage_profile(NoMuJoCo(), 5, np.random.default_rng(0))
+
+
+def test_bench_env_takes_several_tasks(capsys):
+    assert main(["bench", "env", "--task", "fetch-push-stock", "--task", "fetch-hook", "--steps", "30",
+                 "--rounds", "1", "--stages"]) == 0
+    out = capsys.readouterr().out
+    assert "fetch-hook" in out and "fetch-push-stock" in out and "constraint rows" not in out and "solver" in out

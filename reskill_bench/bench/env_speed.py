@@ -47,3 +47,44 @@ def compare(env_ids: dict, steps: int = 1000, rounds: int = 5, seed: int = 0) ->
     for env in envs.values():
         env.close()
     return [SpeedResult(name, statistics.median(v), v) for name, v in samples.items()]
+
+
+#: MuJoCo's per-stage timers shown by :func:`stage_profile`: (label, timer), each a part of the step.
+_STAGES = (("collision", "mjTIMER_POS_COLLISION"), ("constraint solver", "mjTIMER_CONSTRAINT"))
+
+
+def stage_profile(env: gym.Env, steps: int, rng: np.random.Generator) -> dict[str, float]:
+    """Where a MuJoCo env's step time goes: milliseconds per env step inside ``mj_step`` in all and in its
+    collision and constraint-solver stages (MuJoCo's own timers), with the mean number of contacts and of
+    constraint rows. Why one task steps slower than another is usually here: more contacts, more rows for
+    the solver. Needs an env whose ``unwrapped`` has MuJoCo ``model`` and ``data`` (the Fetch suite)."""
+    import mujoco
+
+    u = env.unwrapped
+    if not (isinstance(getattr(u, "model", None), mujoco.MjModel) and isinstance(getattr(u, "data", None),
+                                                                                  mujoco.MjData)):
+        raise TypeError(f"{type(u).__name__} has no MuJoCo model and data to profile")
+    previous = mujoco.get_mjcb_time()
+    mujoco.set_mjcb_time(lambda: time.perf_counter() * 1e3)  # MuJoCo's timers then read milliseconds
+    total = {name: 0.0 for name in ("mj_step", *(label for label, _ in _STAGES))}
+    ncon = nefc = 0
+    try:
+        actions = rng.uniform(-1.0, 1.0, size=(steps, *env.action_space.shape))
+        for a in actions:
+            d = u.data  # read each step: a task may switch models at reset
+            for t in d.timer:
+                t.duration, t.number = 0.0, 0
+            _, _, terminated, truncated, _ = env.step(a)
+            d = u.data
+            total["mj_step"] += d.timer[mujoco.mjtTimer.mjTIMER_STEP].duration
+            for label, timer in _STAGES:
+                total[label] += d.timer[getattr(mujoco.mjtTimer, timer)].duration
+            ncon += d.ncon
+            nefc += d.nefc
+            if terminated or truncated:
+                env.reset()
+    finally:
+        mujoco.set_mjcb_time(previous)
+    out = {f"{name} ms": v / steps for name, v in total.items()}
+    out.update({"contacts": ncon / steps, "constraint rows": nefc / steps})
+    return out
