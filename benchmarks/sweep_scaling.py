@@ -2,7 +2,13 @@
 
 One local Ray session (its start-up is excluded), the same four small PPO trials on Slippery Push run
 once with --parallel 1 and once with --parallel 2, in interleaved order; prints trials/s of each and
-the ratio (target >= 1.7x on a 2-core machine).
+the ratio (target >= 1.9x on a 2-core machine).
+
+It also says where a shortfall comes from, from what each trial wrote: the mean time a trial spent
+learning (``summary.json``'s ``wall_s``; longer at --parallel 2 means the two trials slow each other down:
+shared caches, memory bandwidth, Ray's own processes) and the mean span from the trial's start
+(``provenance.json``) to its summary (learning plus env construction, evaluation and checkpoints). What the
+sweep took beyond its trials' spans run back to back (or two at a time) is the driver's and Ray's share.
 
     python benchmarks/sweep_scaling.py [--trials 4] [--steps 3000]
 """
@@ -10,7 +16,9 @@ the ratio (target >= 1.7x on a 2-core machine).
 from __future__ import annotations
 
 import argparse
+import json
 import os
+from datetime import datetime
 import tempfile
 import time
 from pathlib import Path
@@ -30,6 +38,16 @@ def spec(name: str, trials: int, steps: int) -> SweepSpec:
     })
 
 
+def trial_times(out: Path) -> tuple[float, float]:
+    """Mean learning seconds and mean start-to-summary seconds of the trials under a sweep's ``out``."""
+    learn, span = [], []
+    for summary in out.glob("runs/*/*/seed-*/summary.json"):
+        learn.append(float(json.loads(summary.read_text())["wall_s"]))
+        started = json.loads((summary.parent / "provenance.json").read_text())["started"]
+        span.append(summary.stat().st_mtime - datetime.fromisoformat(started).timestamp())
+    return sum(learn) / len(learn), sum(span) / len(span)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--trials", type=int, default=4)
@@ -39,6 +57,7 @@ def main() -> None:
     ray.init(num_cpus=os.cpu_count(), include_dashboard=False, log_to_driver=False, logging_level="ERROR",
              runtime_env={"env_vars": {"OMP_NUM_THREADS": "1"}})
     rates: dict[int, list[float]] = {1: [], 2: []}
+    times: dict[int, list[tuple[float, float, float]]] = {1: [], 2: []}
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(args.rounds):
             for k in (1, 2):
@@ -49,11 +68,22 @@ def main() -> None:
                 dt = time.perf_counter() - t0
                 assert len(result.completed) == args.trials and not result.failed
                 rates[k].append(args.trials / dt)
-                print(f"parallel {k}: {args.trials} trials in {dt:.1f} s -> {args.trials / dt:.3f} trials/s")
+                learn, span = trial_times(out)
+                times[k].append((dt, learn, span))
+                print(f"parallel {k}: {args.trials} trials in {dt:.1f} s -> {args.trials / dt:.3f} trials/s; "
+                      f"a trial: {learn:.1f} s learning, {span:.1f} s from start to summary")
     ray.shutdown()
     best = {k: max(v) for k, v in rates.items()}
     print(f"throughput ratio 2 vs 1 concurrent trials: {best[2] / best[1]:.2f}x "
           f"({os.cpu_count()} CPUs, Ray start-up excluded)")
+    mean = {k: [sum(x[i] for x in v) / len(v) for i in range(3)] for k, v in times.items()}
+    (_, learn1, span1), (_, learn2, span2) = mean[1], mean[2]
+    print(f"  learning slows by {learn2 / learn1:.2f}x with two trials at once; a trial's start-to-summary "
+          f"span by {span2 / span1:.2f}x")
+    for k, (dt, _, span) in mean.items():
+        outside = dt - span * args.trials / k
+        print(f"  parallel {k}: {outside:.1f} s of {dt:.1f} s outside the trials' spans "
+              f"(driver, Ray scheduling, worker start-up, the last wave's imbalance)")
 
 
 if __name__ == "__main__":
