@@ -346,3 +346,63 @@ def test_report_does_not_import_heavy_modules(sweep, tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split("\n")[-2] == "0 []"
+
+
+# -------------------------------------------------------------------------------------------------
+# The paper's claims (tables/claims.md)
+# -------------------------------------------------------------------------------------------------
+def test_claims_table_of_the_synthetic_sweep(reported):
+    md = (reported[0] / "tables" / "claims.md").read_text()
+    rows = {tuple(c.strip() for c in line.strip("|").split("|")[:2]): line for line in md.splitlines()
+            if line.startswith("| ") and not line.startswith("| claim")}
+    speed = rows[("ReSkill reaches 50% success sooner than SPiRL", "all")]
+    # 250 vs 500 steps on every seed: a 2x speed-up, which excludes the paper's 3x
+    assert "0.50 [0.50, 0.50] (speed-up 2.00x)" in speed and speed.rstrip(" |").endswith("not supported")
+    residual = rows[("ReSkill does better than without its residual policy", TASKS[0])]
+    assert "P(ReSkill > reskill-no-residual) on final success 1.00 [1.00, 1.00]" in residual
+    assert residual.rstrip(" |").endswith("| supported")
+    assert not any("flow prior" in k[0] for k in rows)  # no reskill-no-prior row in this sweep
+
+
+def test_claim_verdict_rules():
+    from reskill_bench.analysis.claims import improvement_verdict, meaningful_verdict, speedup_verdict
+
+    E = stats.Estimate
+    assert speedup_verdict(E(0.25, 0.2, 0.3)) == "supported"  # 4x, CI inside the paper's range
+    assert speedup_verdict(E(0.0, 0.0, 0.6)) == "supported"  # SPiRL censored: faster, 3x not excluded
+    assert speedup_verdict(E(0.5, 0.4, 0.6)) == "not supported"  # 2x: 3x excluded
+    assert speedup_verdict(E(0.5, 0.2, 1.5)) == "inconclusive"  # may be slower, may be 5x
+    assert speedup_verdict(E(math.nan, math.nan, math.nan)) == "not measurable"
+    assert meaningful_verdict(E(0.6, 0.5, 0.7), E(0.0, 0.0, 0.005)) == "supported"
+    assert meaningful_verdict(E(0.40, 0.40, 0.41), E(0.44, 0.43, 0.45)) == "not supported"
+    assert meaningful_verdict(E(0.5, 0.4, 0.6), E(0.0, 0.0, 0.005)) == "inconclusive"
+    assert meaningful_verdict(None, E(0.0, 0.0, 0.0)) == "not measurable"
+    assert improvement_verdict(E(0.9, 0.7, 1.0)) == "supported"
+    assert improvement_verdict(E(0.3, 0.0, 0.5)) == "not supported"
+    assert improvement_verdict(E(0.5, 0.2, 0.8)) == "inconclusive"
+
+
+def test_claims_from_runs_with_a_censored_reference_and_the_prior_ablation():
+    from reskill_bench.analysis.claims import claims
+    from reskill_bench.analysis.curves import Run
+
+    grid = evaluation_grid(1000, 250)
+    fast, never = np.array([0.0, 0.6, 1.0, 1.0, 1.0]), np.array([0.0, 0.1, 0.2, 0.2, 0.3])
+
+    def run(label, seed, success, meaningful=math.nan):
+        return Run("t", label, seed, Path(f"runs/t/{label}/seed-{seed}"), "complete", steps=grid.copy(),
+                   success=success, meaningful=meaningful, final_success=float(success[-1]))
+
+    runs = [run("reskill", s, fast, 0.6 + 0.01 * s) for s in range(3)]
+    runs += [run("spirl", s, never) for s in range(3)]
+    runs += [run("reskill-no-prior", s, never, 0.0) for s in range(3)]
+    methods = {"reskill": "reskill", "spirl": "spirl", "reskill-no-prior": "reskill-no-prior"}
+    rows = {(c.claim, c.task): c for c in claims(runs, methods, ["t"], grid, reps=200)}
+    speed = rows[("ReSkill reaches 50% success sooner than SPiRL", "t")]
+    assert speed.verdict == "supported" and "did not reach it within 1000 env steps: speed-up > 4.0x" in speed.measured
+    meaningful = rows[("early skills that move the object: flow prior vs isotropic Gaussian", "all")]
+    assert meaningful.verdict == "supported" and meaningful.measured.startswith("0.61 [")
+    prior = rows[("ReSkill does better than without its flow prior", "t")]
+    assert prior.verdict == "supported" and "on AUC 1.00 [1.00, 1.00]" in prior.measured
+    assert not any("residual" in c for c, _ in rows)  # no reskill-no-residual row given
+    assert claims(runs, {"spirl": "spirl"}, ["t"], grid) == []  # no ReSkill row: no claims

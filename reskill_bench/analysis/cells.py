@@ -50,6 +50,7 @@ class Report:
     sources: list[Source] = field(default_factory=list)  # the results directories, in the order given
     #: row label -> the directory it came from; empty for a single directory (no source column then)
     row_source: dict[str, str] = field(default_factory=dict)
+    claims: list = field(default_factory=list)  # the paper's claims against the sweep (analysis.claims)
 
     @property
     def merged(self) -> bool:

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from reskill_bench.analysis import stats
+from reskill_bench.analysis.claims import claims
 from reskill_bench.analysis.cells import ALL, LEVELS, Cell, Report, default_reference, status_counts
 from reskill_bench.analysis.curves import Run, align
 from reskill_bench.analysis.merge import load_merged
@@ -79,7 +80,8 @@ def compute(results_dirs: Path | Sequence[Path], reference: str | None = None, *
             cells.append(Cell(task, label, n, stats.iqm_ci(final, **kw), steps, reached_, ratio,
                               stats.iqm_ci(aucs, **kw), int(sum(a.size for a in aucs)),
                               stats.iqm_ci(meaningful, **kw) if logs_meaningful else None))
-    return Report(info, runs, reference, cells, extra, grid, sources, row_source)
+    rows = claims(runs, info.methods, info.tasks, grid, reps=reps, seed=seed, how=how)
+    return Report(info, runs, reference, cells, extra, grid, sources, row_source, rows)
 
 
 def build_report(results_dirs: Path | Sequence[Path], out: Path | None = None, reference: str | None = None, *,

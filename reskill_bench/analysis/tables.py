@@ -209,6 +209,25 @@ def _sources_text(rep: Report) -> str:
             "label two directories use is suffixed `@<sweep>`):\n\n" + "\n".join(lines) + "\n\n")
 
 
+def claims_markdown(rep: Report) -> str:
+    """The paper's claims against the sweep (:mod:`reskill_bench.analysis.claims`), one row per claim and task."""
+    from reskill_bench.analysis import claims as c
+
+    info = rep.info
+    note = (f"Each claim of the ReSkill paper against {'sweeps' if rep.merged else 'sweep'} `{info.name}` "
+            f"({len(info.tasks)} task(s), {len(info.seeds)} seed(s), {info.env_steps} env steps a run), with "
+            f"stratified-bootstrap 95 % CIs over seeds. Verdicts follow a fixed rule on the CI: `{c.SUPPORTED}` "
+            f"(the CI is on the paper's side), `{c.NOT_SUPPORTED}` (the CI excludes the paper's figure), "
+            f"`{c.INCONCLUSIVE}` (the CI straddles the line), `{c.NOT_MEASURABLE}` (no figure within the budget). "
+            f"Speed-up: supported when ReSkill's steps to {c.LEVEL:.0%} over SPiRL's has a CI below 1 that does not "
+            f"exclude 1/{c.PAPER_SPEEDUP[0]:.0f}; not supported when its low end is above 1/{c.PAPER_SPEEDUP[0]:.0f}. "
+            f"Ablations: P(ReSkill > ablation) with its CI above 0.5 (supported) or at most 0.5 (not supported).")
+    header = ["claim", "task", "paper", "measured here", "verdict"]
+    rows = [[r.claim, r.task, r.paper, r.measured, r.verdict] for r in rep.claims]
+    title = f"# The paper's claims, {'sweeps' if rep.merged else 'sweep'} `{info.name}`"
+    return f"{title}\n\n{note}\n\n" + markdown(header, rows)
+
+
 def _csv(rows: list[list[str]]) -> str:
     buf = io.StringIO()
     csv.writer(buf, lineterminator="\n").writerows(rows)
@@ -253,6 +272,8 @@ def table_files(rep: Report) -> dict[str, bytes]:
             + markdown(header, rows))
         put("ablation.csv", _csv([header, *rows]))
         put("ablation.tex", latex(header, rows, f"Ablations of ReSkill, {kind.lower()} {info.name}. {abl_note}"))
+    if rep.claims:
+        put("claims.md", claims_markdown(rep))
     put("runs.md", runs_markdown(rep))
     header, rows = runs_rows(rep)
     put("runs.csv", _csv([header, *rows]))

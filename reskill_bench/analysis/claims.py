@@ -1,0 +1,169 @@
+"""The ReSkill paper's claims, set against a sweep: one row per claim and task (``tables/claims.md``).
+
+Each row holds the paper's figure, this sweep's with its stratified-bootstrap 95 % CI, and a verdict by a
+fixed rule on that CI (:func:`speedup_verdict`, :func:`meaningful_verdict`, :func:`improvement_verdict`):
+
+* ``supported``: the CI is on the paper's side of the line the claim draws;
+* ``not supported``: the CI excludes what the paper reports;
+* ``inconclusive``: the CI straddles the line (too few seeds, or too small a difference, to tell);
+* ``not measurable``: the sweep cannot give the figure (a row it lacks, or neither method reached the level
+  within its budget).
+
+The claims (Rana et al., CoRL 2022) are: ReSkill reaches a success level 3-5x sooner than SPiRL; over 45 % of
+the skills its flow prior proposes early in training move the object, against under 1 % for skills drawn
+from an isotropic Gaussian (here ``reskill-no-prior``, whose high level starts as N(0, I) over z); without
+the residual policy ReSkill does worse on tasks that differ from the demonstrations; without the prior it
+explores, and so learns, worse. Rows are written only for the claims whose methods the sweep has.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from reskill_bench.analysis import stats
+from reskill_bench.analysis.curves import Run, align
+
+#: the paper's figures
+PAPER_SPEEDUP = (3.0, 5.0)  # ReSkill vs SPiRL, env steps to a success level
+PAPER_MEANINGFUL = (0.45, 0.01)  # flow prior above, isotropic Gaussian below
+LEVEL = 0.5  # the success level the sample-efficiency claim is measured at
+
+SUPPORTED, NOT_SUPPORTED, INCONCLUSIVE, NOT_MEASURABLE = ("supported", "not supported", "inconclusive",
+                                                         "not measurable")
+
+
+@dataclass(frozen=True)
+class Claim:
+    claim: str
+    task: str  # a task, or "all" (every task of the sweep)
+    paper: str
+    measured: str
+    verdict: str
+
+
+def speedup_verdict(ratio: stats.Estimate) -> str:
+    """ReSkill's steps over SPiRL's (below 1: ReSkill is faster). Supported: ReSkill faster (the CI of the
+    ratio below 1) and a 3x speed-up not excluded (its low end at most 1/3). Not supported: a 3x speed-up
+    excluded (the low end above 1/3)."""
+    if math.isnan(ratio.value) or math.isnan(ratio.lo) or math.isnan(ratio.hi):
+        return NOT_MEASURABLE
+    fastest = 1.0 / PAPER_SPEEDUP[0]
+    if ratio.lo > fastest:
+        return NOT_SUPPORTED
+    return SUPPORTED if ratio.hi < 1.0 else INCONCLUSIVE
+
+
+def meaningful_verdict(prior: stats.Estimate | None, isotropic: stats.Estimate | None) -> str:
+    """Supported: the prior's CI above 45 % and the isotropic CI below 1 %. Not supported: either side
+    excluded (the prior's CI below 45 %, or the isotropic CI above 1 %)."""
+    if prior is None or isotropic is None or math.isnan(prior.value) or math.isnan(isotropic.value):
+        return NOT_MEASURABLE
+    above, below = PAPER_MEANINGFUL
+    if prior.hi < above or isotropic.lo > below:
+        return NOT_SUPPORTED
+    return SUPPORTED if prior.lo > above and isotropic.hi < below else INCONCLUSIVE
+
+
+def improvement_verdict(p: stats.Estimate) -> str:
+    """P(ReSkill > ablation). Supported: the CI above 0.5. Not supported: the CI at or below 0.5 (the ablation
+    does at least as well)."""
+    if math.isnan(p.value):
+        return NOT_MEASURABLE
+    if p.lo > 0.5:
+        return SUPPORTED
+    return NOT_SUPPORTED if p.hi <= 0.5 else INCONCLUSIVE
+
+
+def _fmt(e: stats.Estimate | None, digits: int = 2) -> str:
+    if e is None or math.isnan(e.value):
+        return "n/a"
+    f = (lambda v: "inf" if math.isinf(v) else f"{v:.{digits}f}")  # noqa: E731
+    return f"{f(e.value)} [{f(e.lo)}, {f(e.hi)}]"
+
+
+def _label(methods: dict[str, str], base: str) -> str | None:
+    """The first row of the sweep run with method ``base`` (by row label first, then by base method)."""
+    if base in methods:
+        return base
+    return next((m for m, b in methods.items() if b == base), None)
+
+
+def claims(runs: Sequence[Run], methods: dict[str, str], tasks: Sequence[str], grid: np.ndarray, *,
+           reps: int = stats.DEFAULT_REPS, seed: int = stats.DEFAULT_SEED, how: str = "linear") -> list[Claim]:
+    """Every claim row the sweep's methods allow, per task and over all tasks (``"all"``); ``how`` aligns
+    curves to the evaluation grid for the AUC, as the main table does."""
+    me = _label(methods, "reskill")
+    if me is None:
+        return []
+    spirl, no_res, no_prior = (_label(methods, b) for b in ("spirl", "reskill-no-residual", "reskill-no-prior"))
+    kw = dict(reps=reps, seed=seed)
+
+    def per_task(label: str, ts: Sequence[str], value: Callable[[Run], float]) -> list[np.ndarray]:
+        out = []
+        for t in ts:
+            v = np.array([value(r) for r in runs if r.task == t and r.label == label and r.status == "complete"],
+                         dtype=float)
+            out.append(v[~np.isnan(v)])
+        return out
+
+    def steps(r: Run) -> float:
+        return stats.steps_to_threshold(r.steps, r.success, LEVEL)
+
+    def run_auc(r: Run) -> float:
+        return stats.auc(grid, align(r.steps, r.success, grid, how))
+
+    def final(r: Run) -> float:
+        return r.final_success
+
+    def meaningful(r: Run) -> float:
+        return r.meaningful  # NaN when the method logs none: dropped by per_task
+
+    rows: list[Claim] = []
+    for task in [*tasks, "all"]:
+        ts = list(tasks) if task == "all" else [task]
+        if spirl is not None:
+            a, b = per_task(me, ts, steps), per_task(spirl, ts, steps)
+            ratio = stats.steps_ratio_ci(a, b, **kw)
+            (ka, na), (kb, nb) = stats.reached(np.concatenate(a)), stats.reached(np.concatenate(b))
+            if math.isnan(ratio.value):
+                speedup = "n/a"
+            elif ratio.value > 0:
+                speedup = f"speed-up {1 / ratio.value:.2f}x"
+            else:  # SPiRL's median run never got there: the budget bounds its steps from below
+                mine = stats.aggregate_median(a)
+                speedup = (f"SPiRL's median run did not reach it within {grid[-1]:.0f} env steps: speed-up "
+                           f"> {grid[-1] / mine:.1f}x")
+            rows.append(Claim(
+                f"ReSkill reaches {LEVEL:.0%} success sooner than SPiRL", task,
+                f"{PAPER_SPEEDUP[0]:.0f}-{PAPER_SPEEDUP[1]:.0f}x fewer env steps",
+                f"ReSkill's steps over SPiRL's {_fmt(ratio)} ({speedup}); reached: ReSkill {ka}/{na}, "
+                f"SPiRL {kb}/{nb}", speedup_verdict(ratio)))
+        if no_prior is not None:
+            mp, mi = per_task(me, ts, meaningful), per_task(no_prior, ts, meaningful)
+            prior = stats.iqm_ci(mp, **kw) if any(x.size for x in mp) else None
+            iso = stats.iqm_ci(mi, **kw) if any(x.size for x in mi) else None
+            rows.append(Claim(
+                "early skills that move the object: flow prior vs isotropic Gaussian", task,
+                f"> {PAPER_MEANINGFUL[0]:.0%} vs < {PAPER_MEANINGFUL[1]:.0%}",
+                f"{_fmt(prior)} vs {_fmt(iso)} (IQM)", meaningful_verdict(prior, iso)))
+        for other, what, value, name in ((no_res, "residual policy", final, "final success"),
+                                         (no_prior, "flow prior", run_auc, "AUC")):
+            if other is None:
+                continue
+            x, y = per_task(me, ts, value), per_task(other, ts, value)
+            p = stats.probability_of_improvement_ci(x, y, **kw)
+            mine = stats.iqm_ci(x, **kw) if any(v.size for v in x) else None
+            theirs = stats.iqm_ci(y, **kw) if any(v.size for v in y) else None
+            rows.append(Claim(
+                f"ReSkill does better than without its {what}", task, "ReSkill better",
+                f"P(ReSkill > {other}) on {name} {_fmt(p)}; IQM {_fmt(mine)} vs {_fmt(theirs)}",
+                improvement_verdict(p)))
+    return rows
+
+
+__all__ = ["Claim", "PAPER_MEANINGFUL", "PAPER_SPEEDUP", "claims", "improvement_verdict", "meaningful_verdict",
+           "speedup_verdict"]
