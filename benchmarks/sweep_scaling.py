@@ -10,7 +10,11 @@ shared caches, memory bandwidth, Ray's own processes) and the mean span from the
 (``provenance.json``) to its summary (learning plus env construction, evaluation and checkpoints). What the
 sweep took beyond its trials' spans run back to back (or two at a time) is the driver's and Ray's share.
 
-    python benchmarks/sweep_scaling.py [--trials 4] [--steps 3000]
+The machine's own ceiling comes first: the same env stepped by one plain process, then by two at once
+(no Ray, no learning). On a 2-vCPU virtual machine two vCPUs can share one physical core or its caches,
+and then no sweep driver can reach 2x; the sweep's ratio is best read against that ceiling.
+
+    python benchmarks/sweep_scaling.py [--trials 4] [--steps 3000] [--raw-steps 4000]
 """
 
 from __future__ import annotations
@@ -38,6 +42,35 @@ def spec(name: str, trials: int, steps: int) -> SweepSpec:
     })
 
 
+def _step_env(steps: int) -> float:
+    """CPU-bound work of one trial without the learner: seconds to step Slippery Push ``steps`` times."""
+    os.environ["OMP_NUM_THREADS"] = "1"
+    import numpy as np
+
+    from reskill_bench.tasks import get_task
+
+    env = get_task("fetch-slippery-push").make()
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).uniform(-1, 1, size=(steps, 4))
+    t0 = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            env.reset()
+    return time.perf_counter() - t0
+
+
+def raw_scaling(steps: int) -> float:
+    """Env steps/s of two plain processes stepping at once over that of one alone (the machine's ceiling)."""
+    import multiprocessing as mp
+
+    with mp.get_context("spawn").Pool(2) as pool:
+        pool.map(_step_env, [200, 200])  # both workers import and warm up first
+        one = pool.apply(_step_env, (steps,))
+        two = pool.map(_step_env, [steps, steps])
+    return 2 * steps / max(two) / (steps / one)
+
+
 def trial_times(out: Path) -> tuple[float, float]:
     """Mean learning seconds and mean start-to-summary seconds of the trials under a sweep's ``out``."""
     learn, span = [], []
@@ -53,7 +86,10 @@ def main() -> None:
     p.add_argument("--trials", type=int, default=4)
     p.add_argument("--steps", type=int, default=3000)
     p.add_argument("--rounds", type=int, default=1)
+    p.add_argument("--raw-steps", type=int, default=4000, help="env steps per process for the machine's ceiling")
     args = p.parse_args()
+    ceiling = raw_scaling(args.raw_steps)
+    print(f"the machine's ceiling: two plain processes stepping the env at once give {ceiling:.2f}x one alone")
     ray.init(num_cpus=os.cpu_count(), include_dashboard=False, log_to_driver=False, logging_level="ERROR",
              runtime_env={"env_vars": {"OMP_NUM_THREADS": "1"}})
     rates: dict[int, list[float]] = {1: [], 2: []}
@@ -75,7 +111,8 @@ def main() -> None:
     ray.shutdown()
     best = {k: max(v) for k, v in rates.items()}
     print(f"throughput ratio 2 vs 1 concurrent trials: {best[2] / best[1]:.2f}x "
-          f"({os.cpu_count()} CPUs, Ray start-up excluded)")
+          f"({os.cpu_count()} CPUs, Ray start-up excluded); {best[2] / best[1] / ceiling:.2f} of the machine's "
+          f"ceiling ({ceiling:.2f}x)")
     mean = {k: [sum(x[i] for x in v) / len(v) for i in range(3)] for k, v in times.items()}
     (_, learn1, span1), (_, learn2, span2) = mean[1], mean[2]
     print(f"  learning slows by {learn2 / learn1:.2f}x with two trials at once; a trial's start-to-summary "
