@@ -19,7 +19,8 @@ Then one rung per baseline, on a task where the method is known to work, so a ro
 says something about the method and not about a broken implementation:
 
 5. ``sac-her`` on ``fetch-push-stock``: >= 80 % final success within 1M env steps (``sweeps/ladder-sac.yaml``);
-6. ``ppo`` on ``fetch-reach-stock`` (FetchReach-v4): >= 90 % within 200k (``sweeps/ladder-reach.yaml``);
+6. ``ppo`` on ``fetch-reach-stock`` (FetchReach-v4): >= 90 % within 200k (``sweeps/ladder-reach.yaml``), and its
+   figure on the dense-reward twin ``fetch-reach-dense-stock`` (``sweeps/ladder-reach-dense.yaml``);
 7. ``hac`` on ``fetch-reach-stock``: >= 90 % within 100k, and its figure on ``fetch-push-control``
    (``sweeps/ladder-hac.yaml``);
 8. ``spirl`` and 9. ``parrot`` on ``fetch-push-control``: >= 50 % within 300k, from rung 2's demonstrations
@@ -54,6 +55,8 @@ LADDER = ROOT / "results" / "ladder"
 SWEEPS = {2: "ladder-control", 3: "ladder-slippery", 4: "ladder-meaningful", 5: "ladder-sac", 6: "ladder-reach",
           7: "ladder-hac", 8: "ladder-baselines", 9: "ladder-baselines", 10: "ladder-bc", 11: "ladder-bc",
           12: "ladder-scripted"}
+#: sweeps a rung reads besides its own (a second figure, no target of its own)
+EXTRA_SWEEPS = {6: "ladder-reach-dense"}
 FIDELITY_TARGET = 0.85
 
 
@@ -187,6 +190,17 @@ def rung_final(k: int, method: str, task: str, target: float, steps: int, why: s
     return rung
 
 
+def rung_ppo() -> dict[str, Any]:
+    rung = rung_final(6, "ppo", "fetch-reach-stock", 0.9, 200_000, "FetchReach is solved by flat PPO in published runs")
+    _, runs = _runs(EXTRA_SWEEPS[6])
+    vals = _success_at(runs, "ppo", "fetch-reach-dense-stock", 100_000)
+    m, ci = _iqm_ci(vals)
+    rung["dense_reward_task"] = {"task": "fetch-reach-dense-stock", "measured": m, "ci": ci,
+                                 "per_seed": vals.tolist(), "env_steps": 100_000, "target": None,
+                                 "sweep": f"sweeps/{EXTRA_SWEEPS[6]}.yaml"}
+    return rung
+
+
 def rung_hac() -> dict[str, Any]:
     rung = rung_final(7, "hac", "fetch-reach-stock", 0.9, 100_000,
                       "FetchReach is HAC's easiest Fetch task: subgoals are gripper positions")
@@ -260,7 +274,7 @@ def baseline_rungs() -> list[dict[str, Any]]:
     return [
         rung_final(5, "sac-her", "fetch-push-stock", 0.8, 1_000_000,
                    "published SB3 + HER results solve FetchPush in about 1M env steps"),
-        rung_final(6, "ppo", "fetch-reach-stock", 0.9, 200_000, "FetchReach is solved by flat PPO in published runs"),
+        rung_ppo(),
         rung_hac(),
         rung_final(8, "spirl", "fetch-push-control", 0.5, 300_000,
                    "no shift from the demonstrations: skills alone can solve it (rung 2)"),
@@ -284,7 +298,8 @@ def _json_safe(x):
 
 
 def run_sweeps(rungs: list[int]) -> None:
-    for name in dict.fromkeys(SWEEPS[k] for k in rungs):  # each sweep once, in rung order
+    names = [n for k in rungs for n in (SWEEPS[k], EXTRA_SWEEPS.get(k)) if n]
+    for name in dict.fromkeys(names):  # each sweep once, in rung order
         cmd = [sys.executable, "-m", "reskill_bench.cli", "sweep", str(ROOT / "sweeps" / f"{name}.yaml"),
                "--out", str(LADDER / name)]
         print("+", " ".join(cmd), flush=True)

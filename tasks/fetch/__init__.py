@@ -78,6 +78,16 @@ FETCH_TASKS = (
         horizon=50, obs_dim=10, action_dim=4, skill_state_dim=13, max_step_reward=0.0,
         description="stock FetchReach-v4 (Gymnasium-Robotics' class and rewards): move the gripper to a goal",
     ),
+    # FetchReachDense-v4: the same env with the reward -distance to the goal. PPO has no signal on the sparse
+    # reward until it reaches the goal by chance; this task tells a PPO that cannot learn from a broken one.
+    TaskSpec(
+        name="fetch-reach-dense-stock", suite="fetch", role="reference",
+        gym_id="reskill_bench/FetchReachDenseStock-v0",
+        entry_point="reskill_bench.tasks.fetch.reach:FetchReachStockEnv", kwargs={"reward_type": "dense"},
+        horizon=50, obs_dim=10, action_dim=4, skill_state_dim=13, max_step_reward=0.0,
+        description="stock FetchReachDense-v4 (reward: minus the distance to the goal): the dense-reward twin "
+                    "of fetch-reach-stock",
+    ),
 )
 
 
