@@ -355,7 +355,7 @@ def test_claims_table_of_the_synthetic_sweep(reported):
     md = (reported[0] / "tables" / "claims.md").read_text()
     rows = {tuple(c.strip() for c in line.strip("|").split("|")[:2]): line for line in md.splitlines()
             if line.startswith("| ") and not line.startswith("| claim")}
-    speed = rows[("ReSkill reaches 50% success sooner than SPiRL", "all")]
+    speed = rows[("ReSkill reaches 50 % success sooner than SPiRL", "all")]
     # 250 vs 500 steps on every seed: a 2x speed-up, which excludes the paper's 3x
     assert "0.50 [0.50, 0.50] (speed-up 2.00x)" in speed and speed.rstrip(" |").endswith("not supported")
     residual = rows[("ReSkill does better than without its residual policy", TASKS[0])]
@@ -398,7 +398,7 @@ def test_claims_from_runs_with_a_censored_reference_and_the_prior_ablation():
     runs += [run("reskill-no-prior", s, never, 0.0) for s in range(3)]
     methods = {"reskill": "reskill", "spirl": "spirl", "reskill-no-prior": "reskill-no-prior"}
     rows = {(c.claim, c.task): c for c in claims(runs, methods, ["t"], grid, reps=200)}
-    speed = rows[("ReSkill reaches 50% success sooner than SPiRL", "t")]
+    speed = rows[("ReSkill reaches 50 % success sooner than SPiRL", "t")]
     assert speed.verdict == "supported" and "did not reach it within 1000 env steps: speed-up > 4.0x" in speed.measured
     meaningful = rows[("early skills that move the object: flow prior vs isotropic Gaussian", "all")]
     assert meaningful.verdict == "supported" and meaningful.measured.startswith("0.61 [")

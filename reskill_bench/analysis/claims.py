@@ -32,6 +32,11 @@ PAPER_SPEEDUP = (3.0, 5.0)  # ReSkill vs SPiRL, env steps to a success level
 PAPER_MEANINGFUL = (0.45, 0.01)  # flow prior above, isotropic Gaussian below
 LEVEL = 0.5  # the success level the sample-efficiency claim is measured at
 
+
+def pct(x: float) -> str:
+    """A fraction as the report writes percentages: 0.45 -> '45 %'."""
+    return f"{x * 100:.0f} %"
+
 SUPPORTED, NOT_SUPPORTED, INCONCLUSIVE, NOT_MEASURABLE = ("supported", "not supported", "inconclusive",
                                                          "not measurable")
 
@@ -138,7 +143,7 @@ def claims(runs: Sequence[Run], methods: dict[str, str], tasks: Sequence[str], g
                 speedup = (f"SPiRL's median run did not reach it within {grid[-1]:.0f} env steps: speed-up "
                            f"> {grid[-1] / mine:.1f}x")
             rows.append(Claim(
-                f"ReSkill reaches {LEVEL:.0%} success sooner than SPiRL", task,
+                f"ReSkill reaches {pct(LEVEL)} success sooner than SPiRL", task,
                 f"{PAPER_SPEEDUP[0]:.0f}-{PAPER_SPEEDUP[1]:.0f}x fewer env steps",
                 f"ReSkill's steps over SPiRL's {_fmt(ratio)} ({speedup}); reached: ReSkill {ka}/{na}, "
                 f"SPiRL {kb}/{nb}", speedup_verdict(ratio)))
@@ -148,7 +153,7 @@ def claims(runs: Sequence[Run], methods: dict[str, str], tasks: Sequence[str], g
             iso = stats.iqm_ci(mi, **kw) if any(x.size for x in mi) else None
             rows.append(Claim(
                 "early skills that move the object: flow prior vs isotropic Gaussian", task,
-                f"> {PAPER_MEANINGFUL[0]:.0%} vs < {PAPER_MEANINGFUL[1]:.0%}",
+                f"> {pct(PAPER_MEANINGFUL[0])} vs < {pct(PAPER_MEANINGFUL[1])}",
                 f"{_fmt(prior)} vs {_fmt(iso)} (IQM)", meaningful_verdict(prior, iso)))
         for other, what, value, name in ((no_res, "residual policy", final, "final success"),
                                          (no_prior, "flow prior", run_auc, "AUC")):
@@ -165,5 +170,5 @@ def claims(runs: Sequence[Run], methods: dict[str, str], tasks: Sequence[str], g
     return rows
 
 
-__all__ = ["Claim", "PAPER_MEANINGFUL", "PAPER_SPEEDUP", "claims", "improvement_verdict", "meaningful_verdict",
+__all__ = ["Claim", "PAPER_MEANINGFUL", "PAPER_SPEEDUP", "claims", "improvement_verdict", "meaningful_verdict", "pct",
            "speedup_verdict"]

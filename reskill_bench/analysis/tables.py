@@ -219,7 +219,7 @@ def claims_markdown(rep: Report) -> str:
             f"stratified-bootstrap 95 % CIs over seeds. Verdicts follow a fixed rule on the CI: `{c.SUPPORTED}` "
             f"(the CI is on the paper's side), `{c.NOT_SUPPORTED}` (the CI excludes the paper's figure), "
             f"`{c.INCONCLUSIVE}` (the CI straddles the line), `{c.NOT_MEASURABLE}` (no figure within the budget). "
-            f"Speed-up: supported when ReSkill's steps to {c.LEVEL:.0%} over SPiRL's has a CI below 1 that does not "
+            f"Speed-up: supported when ReSkill's steps to {c.pct(c.LEVEL)} over SPiRL's has a CI below 1 that does not "
             f"exclude 1/{c.PAPER_SPEEDUP[0]:.0f}; not supported when its low end is above 1/{c.PAPER_SPEEDUP[0]:.0f}. "
             f"Ablations: P(ReSkill > ablation) with its CI above 0.5 (supported) or at most 0.5 (not supported).")
     header = ["claim", "task", "paper", "measured here", "verdict"]
