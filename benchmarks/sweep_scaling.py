@@ -11,8 +11,9 @@ shared caches, memory bandwidth, Ray's own processes) and the mean span from the
 sweep took beyond its trials' spans run back to back (or two at a time) is the driver's and Ray's share.
 
 The machine's own ceiling comes first: the same env stepped by one plain process, then by two at once
-(no Ray, no learning). On a 2-vCPU virtual machine two vCPUs can share one physical core or its caches,
-and then no sweep driver can reach 2x; the sweep's ratio is best read against that ceiling.
+(no Ray, no learning), and the same for a SAC-sized network's updates. On a 2-vCPU virtual machine the two
+vCPUs can share one physical core or its caches, and then no sweep driver can reach 2x; the sweep's ratio
+is best read against that ceiling.
 
     python benchmarks/sweep_scaling.py [--trials 4] [--steps 3000] [--raw-steps 4000]
 """
@@ -60,15 +61,37 @@ def _step_env(steps: int) -> float:
     return time.perf_counter() - t0
 
 
-def raw_scaling(steps: int) -> float:
-    """Env steps/s of two plain processes stepping at once over that of one alone (the machine's ceiling)."""
+def _train_net(updates: int) -> float:
+    """The other half of a trial's work: seconds for ``updates`` Adam steps of a SAC-sized critic (2 x 256
+    ReLU, batch 256), forward and backward."""
+    os.environ["OMP_NUM_THREADS"] = "1"
+    import torch
+
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(torch.nn.Linear(32, 256), torch.nn.ReLU(), torch.nn.Linear(256, 256), torch.nn.ReLU(),
+                              torch.nn.Linear(256, 1))
+    opt = torch.optim.Adam(net.parameters(), lr=3e-4)
+    x, y = torch.randn(256, 32), torch.randn(256, 1)
+    t0 = time.perf_counter()
+    for _ in range(updates):
+        loss = (net(x) - y).pow(2).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    return time.perf_counter() - t0
+
+
+def raw_scaling(work, n: int) -> float:
+    """Throughput of two plain processes doing ``work(n)`` at once over that of one alone: the machine's
+    ceiling for that kind of work."""
     import multiprocessing as mp
 
     with mp.get_context("spawn").Pool(2) as pool:
-        pool.map(_step_env, [200, 200])  # both workers import and warm up first
-        one = pool.apply(_step_env, (steps,))
-        two = pool.map(_step_env, [steps, steps])
-    return 2 * steps / max(two) / (steps / one)
+        pool.map(work, [max(1, n // 20)] * 2)  # both workers import and warm up first
+        one = pool.apply(work, (n,))
+        two = pool.map(work, [n, n])
+    return 2 * n / max(two) / (n / one)
 
 
 def trial_times(out: Path) -> tuple[float, float]:
@@ -88,8 +111,10 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=1)
     p.add_argument("--raw-steps", type=int, default=4000, help="env steps per process for the machine's ceiling")
     args = p.parse_args()
-    ceiling = raw_scaling(args.raw_steps)
-    print(f"the machine's ceiling: two plain processes stepping the env at once give {ceiling:.2f}x one alone")
+    ceiling = raw_scaling(_step_env, args.raw_steps)
+    nets = raw_scaling(_train_net, args.raw_steps // 2)
+    print(f"the machine's ceiling: two plain processes at once give {ceiling:.2f}x one alone stepping the env, "
+          f"{nets:.2f}x training a SAC-sized network")
     ray.init(num_cpus=os.cpu_count(), include_dashboard=False, log_to_driver=False, logging_level="ERROR",
              runtime_env={"env_vars": {"OMP_NUM_THREADS": "1"}})
     rates: dict[int, list[float]] = {1: [], 2: []}
