@@ -406,3 +406,15 @@ def test_claims_from_runs_with_a_censored_reference_and_the_prior_ablation():
     assert prior.verdict == "supported" and "on AUC 1.00 [1.00, 1.00]" in prior.measured
     assert not any("residual" in c for c, _ in rows)  # no reskill-no-residual row given
     assert claims(runs, {"spirl": "spirl"}, ["t"], grid) == []  # no ReSkill row: no claims
+
+
+def test_claims_when_reskill_starts_at_the_level():
+    from reskill_bench.analysis.claims import claims
+    from reskill_bench.analysis.curves import Run
+
+    grid = evaluation_grid(1000, 250)
+    runs = [Run("t", label, s, Path(f"runs/t/{label}/seed-{s}"), "complete", steps=grid.copy(),
+                success=np.array(curve), final_success=curve[-1])
+            for s in range(2) for label, curve in (("reskill", [0.6] * 5), ("spirl", [0.0, 0.0, 0.6, 0.6, 0.6]))]
+    row = claims(runs, {"reskill": "reskill", "spirl": "spirl"}, ["t"], grid, reps=100)[0]
+    assert "ReSkill at the level from its first evaluation" in row.measured and row.verdict == "supported"

@@ -138,10 +138,11 @@ def claims(runs: Sequence[Run], methods: dict[str, str], tasks: Sequence[str], g
                 speedup = "n/a"
             elif ratio.value > 0:
                 speedup = f"speed-up {1 / ratio.value:.2f}x"
+            elif stats.aggregate_median(a) == 0:
+                speedup = "ReSkill at the level from its first evaluation"
             else:  # SPiRL's median run never got there: the budget bounds its steps from below
-                mine = stats.aggregate_median(a)
                 speedup = (f"SPiRL's median run did not reach it within {grid[-1]:.0f} env steps: speed-up "
-                           f"> {grid[-1] / mine:.1f}x")
+                           f"> {grid[-1] / stats.aggregate_median(a):.1f}x")
             rows.append(Claim(
                 f"ReSkill reaches {pct(LEVEL)} success sooner than SPiRL", task,
                 f"{PAPER_SPEEDUP[0]:.0f}-{PAPER_SPEEDUP[1]:.0f}x fewer env steps",
