@@ -10,6 +10,10 @@
 # What the budget rules out: asymptotic performance (the paper trains 1-2M steps a run) and any
 # steps-to-threshold ratio beyond 100k; the ladder's 1M-step rung 3 is the longer ReSkill run.
 #
+# Measured once running (two trials sharing the two cores, first 13 trials): reskill and its ablations
+# ~3 min a trial, spirl ~4.5 min, parrot ~45 min (30-48 env steps/s, not the ~100-150 of a free core). At
+# that rate the SAC-based methods alone take ~20 core-hours, so the sweep runs over its 16-hour plan.
+#
 # Resumable from committed results on a fresh clone: complete trials are skipped; the dataset is rebuilt
 # byte-identically from its key; the trained models are imported from results/cpu-paper/artifacts/.
 name: cpu-paper
