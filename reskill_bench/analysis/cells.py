@@ -73,6 +73,22 @@ def is_reskill(label: str, base: str) -> bool:
     return base.startswith("reskill") or label.startswith("reskill")
 
 
+def complete_by_cell(runs: Sequence[Run], tasks: Sequence[str],
+                     labels: Sequence[str]) -> dict[tuple[str, str], list[Run]]:
+    """The complete runs of every (task, row label)."""
+    return {(t, m): [r for r in runs if r.task == t and r.label == m and r.status == "complete"]
+            for t in tasks for m in labels}
+
+
+def per_task(by: dict[tuple[str, str], list[Run]], tasks: Sequence[str], label: str, value) -> list[np.ndarray]:
+    """``value(run)`` of a row's complete runs, one array per task (the statistics' input)."""
+    return [np.array([value(r) for r in by[(t, label)]], dtype=float) for t in tasks]
+
+
+def drop_nan(arrays: list[np.ndarray]) -> list[np.ndarray]:
+    return [a[~np.isnan(a)] for a in arrays]
+
+
 def status_counts(rep: Report) -> dict[str, int]:
     counts = {"complete": 0, "failed": 0, "damaged": 0, "missing": 0}
     for r in rep.runs:
@@ -80,4 +96,5 @@ def status_counts(rep: Report) -> dict[str, int]:
     return counts
 
 
-__all__ = ["ABLATION_NAMES", "ALL", "LEVELS", "Cell", "Report", "default_reference", "is_reskill", "status_counts"]
+__all__ = ["ABLATION_NAMES", "ALL", "LEVELS", "Cell", "Report", "complete_by_cell", "default_reference", "drop_nan",
+           "is_reskill", "per_task", "status_counts"]

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from reskill_bench.analysis import stats
+from reskill_bench.analysis.cells import complete_by_cell, drop_nan, per_task
 from reskill_bench.analysis.curves import Run, align
 
 #: the paper's figures
@@ -32,13 +33,13 @@ PAPER_SPEEDUP = (3.0, 5.0)  # ReSkill vs SPiRL, env steps to a success level
 PAPER_MEANINGFUL = (0.45, 0.01)  # flow prior above, isotropic Gaussian below
 LEVEL = 0.5  # the success level the sample-efficiency claim is measured at
 
+SUPPORTED, NOT_SUPPORTED, INCONCLUSIVE, NOT_MEASURABLE = ("supported", "not supported", "inconclusive",
+                                                         "not measurable")
+
 
 def pct(x: float) -> str:
     """A fraction as the report writes percentages: 0.45 -> '45 %'."""
     return f"{x * 100:.0f} %"
-
-SUPPORTED, NOT_SUPPORTED, INCONCLUSIVE, NOT_MEASURABLE = ("supported", "not supported", "inconclusive",
-                                                         "not measurable")
 
 
 @dataclass(frozen=True)
@@ -106,14 +107,10 @@ def claims(runs: Sequence[Run], methods: dict[str, str], tasks: Sequence[str], g
         return []
     spirl, no_res, no_prior = (_label(methods, b) for b in ("spirl", "reskill-no-residual", "reskill-no-prior"))
     kw = dict(reps=reps, seed=seed)
+    by = complete_by_cell(runs, tasks, [m for m in (me, spirl, no_res, no_prior) if m is not None])
 
-    def per_task(label: str, ts: Sequence[str], value: Callable[[Run], float]) -> list[np.ndarray]:
-        out = []
-        for t in ts:
-            v = np.array([value(r) for r in runs if r.task == t and r.label == label and r.status == "complete"],
-                         dtype=float)
-            out.append(v[~np.isnan(v)])
-        return out
+    def values(label: str, ts: Sequence[str], value: Callable[[Run], float]) -> list[np.ndarray]:
+        return drop_nan(per_task(by, ts, label, value))
 
     def steps(r: Run) -> float:
         return stats.steps_to_threshold(r.steps, r.success, LEVEL)
@@ -125,13 +122,13 @@ def claims(runs: Sequence[Run], methods: dict[str, str], tasks: Sequence[str], g
         return r.final_success
 
     def meaningful(r: Run) -> float:
-        return r.meaningful  # NaN when the method logs none: dropped by per_task
+        return r.meaningful  # NaN when the method logs none: dropped by values()
 
     rows: list[Claim] = []
     for task in [*tasks, "all"]:
         ts = list(tasks) if task == "all" else [task]
         if spirl is not None:
-            a, b = per_task(me, ts, steps), per_task(spirl, ts, steps)
+            a, b = values(me, ts, steps), values(spirl, ts, steps)
             ratio = stats.steps_ratio_ci(a, b, **kw)
             (ka, na), (kb, nb) = stats.reached(np.concatenate(a)), stats.reached(np.concatenate(b))
             if math.isnan(ratio.value):
@@ -149,7 +146,7 @@ def claims(runs: Sequence[Run], methods: dict[str, str], tasks: Sequence[str], g
                 f"ReSkill's steps over SPiRL's {_fmt(ratio)} ({speedup}); reached: ReSkill {ka}/{na}, "
                 f"SPiRL {kb}/{nb}", speedup_verdict(ratio)))
         if no_prior is not None:
-            mp, mi = per_task(me, ts, meaningful), per_task(no_prior, ts, meaningful)
+            mp, mi = values(me, ts, meaningful), values(no_prior, ts, meaningful)
             prior = stats.iqm_ci(mp, **kw) if any(x.size for x in mp) else None
             iso = stats.iqm_ci(mi, **kw) if any(x.size for x in mi) else None
             rows.append(Claim(
@@ -160,7 +157,7 @@ def claims(runs: Sequence[Run], methods: dict[str, str], tasks: Sequence[str], g
                                          (no_prior, "flow prior", run_auc, "AUC")):
             if other is None:
                 continue
-            x, y = per_task(me, ts, value), per_task(other, ts, value)
+            x, y = values(me, ts, value), values(other, ts, value)
             p = stats.probability_of_improvement_ci(x, y, **kw)
             mine = stats.iqm_ci(x, **kw) if any(v.size for v in x) else None
             theirs = stats.iqm_ci(y, **kw) if any(v.size for v in y) else None

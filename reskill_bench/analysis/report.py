@@ -16,21 +16,14 @@ import numpy as np
 
 from reskill_bench.analysis import stats
 from reskill_bench.analysis.claims import claims
-from reskill_bench.analysis.cells import ALL, LEVELS, Cell, Report, default_reference, status_counts
+from reskill_bench.analysis.cells import (ALL, LEVELS, Cell, Report, complete_by_cell, default_reference, drop_nan,
+                                         per_task, status_counts)
 from reskill_bench.analysis.curves import Run, align
 from reskill_bench.analysis.merge import load_merged
 from reskill_bench.analysis.outputs import check_out_dir, write_outputs
 from reskill_bench.analysis.plots import plot_files
 from reskill_bench.analysis.tables import table_files
 from reskill_bench.errors import UserError, unknown_name
-
-
-def _per_task(report_runs: dict[tuple[str, str], list[Run]], tasks: Sequence[str], label: str, value) -> list:
-    return [np.array([value(r) for r in report_runs[(t, label)]], dtype=float) for t in tasks]
-
-
-def _drop_nan(per_task: list[np.ndarray]) -> list[np.ndarray]:
-    return [a[~np.isnan(a)] for a in per_task]
 
 
 def compute(results_dirs: Path | Sequence[Path], reference: str | None = None, *,
@@ -48,9 +41,7 @@ def compute(results_dirs: Path | Sequence[Path], reference: str | None = None, *
     if reference not in labels:
         raise unknown_name("reference method (--reference)", reference, labels)
     grid = info.grid()
-    by: dict[tuple[str, str], list[Run]] = {
-        (t, m): [r for r in runs if r.task == t and r.label == m and r.status == "complete"]
-        for t in info.tasks for m in labels}
+    by = complete_by_cell(runs, info.tasks, labels)
     kw = dict(reps=reps, seed=seed)
 
     def steps_at(level):
@@ -62,20 +53,20 @@ def compute(results_dirs: Path | Sequence[Path], reference: str | None = None, *
     cells = []
     for task in [*info.tasks, ALL]:
         tasks = info.tasks if task == ALL else [task]
-        steps_ref = {lv: _per_task(by, tasks, reference, steps_at(lv)) for lv in LEVELS}
+        steps_ref = {lv: per_task(by, tasks, reference, steps_at(lv)) for lv in LEVELS}
         for label in labels:
             if not any((t, label) in named for t in tasks):
                 continue
-            final = _per_task(by, tasks, label, lambda r: r.final_success)
+            final = per_task(by, tasks, label, lambda r: r.final_success)
             n = int(sum(a.size for a in final))
             steps, reached_, ratio = {}, {}, {}
             for lv in LEVELS:
-                s = _per_task(by, tasks, label, steps_at(lv))
+                s = per_task(by, tasks, label, steps_at(lv))
                 steps[lv] = stats.steps_summary_ci(s, **kw)
                 reached_[lv] = stats.reached(np.concatenate(s))
                 ratio[lv] = None if label == reference else stats.steps_ratio_ci(s, steps_ref[lv], **kw)
-            aucs = _drop_nan(_per_task(by, tasks, label, run_auc))
-            meaningful = _drop_nan(_per_task(by, tasks, label, lambda r: r.meaningful))
+            aucs = drop_nan(per_task(by, tasks, label, run_auc))
+            meaningful = drop_nan(per_task(by, tasks, label, lambda r: r.meaningful))
             logs_meaningful = any(a.size for a in meaningful)
             cells.append(Cell(task, label, n, stats.iqm_ci(final, **kw), steps, reached_, ratio,
                               stats.iqm_ci(aucs, **kw), int(sum(a.size for a in aucs)),

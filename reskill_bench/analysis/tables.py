@@ -11,6 +11,8 @@ import csv
 import io
 import math
 
+from reskill_bench.analysis.claims import (INCONCLUSIVE, LEVEL, NOT_MEASURABLE, NOT_SUPPORTED, PAPER_SPEEDUP,
+                                          SUPPORTED, pct)
 from reskill_bench.analysis import stats
 from reskill_bench.analysis.cells import ABLATION_NAMES, ALL, LEVELS, Cell, Report, is_reskill, status_counts
 
@@ -211,16 +213,14 @@ def _sources_text(rep: Report) -> str:
 
 def claims_markdown(rep: Report) -> str:
     """The paper's claims against the sweep (:mod:`reskill_bench.analysis.claims`), one row per claim and task."""
-    from reskill_bench.analysis import claims as c
-
     info = rep.info
     note = (f"Each claim of the ReSkill paper against {'sweeps' if rep.merged else 'sweep'} `{info.name}` "
             f"({len(info.tasks)} task(s), {len(info.seeds)} seed(s), {info.env_steps} env steps a run), with "
-            f"stratified-bootstrap 95 % CIs over seeds. Verdicts follow a fixed rule on the CI: `{c.SUPPORTED}` "
-            f"(the CI is on the paper's side), `{c.NOT_SUPPORTED}` (the CI excludes the paper's figure), "
-            f"`{c.INCONCLUSIVE}` (the CI straddles the line), `{c.NOT_MEASURABLE}` (no figure within the budget). "
-            f"Speed-up: supported when ReSkill's steps to {c.pct(c.LEVEL)} over SPiRL's has a CI below 1 that does not "
-            f"exclude 1/{c.PAPER_SPEEDUP[0]:.0f}; not supported when its low end is above 1/{c.PAPER_SPEEDUP[0]:.0f}. "
+            f"stratified-bootstrap 95 % CIs over seeds. Verdicts follow a fixed rule on the CI: `{SUPPORTED}` "
+            f"(the CI is on the paper's side), `{NOT_SUPPORTED}` (the CI excludes the paper's figure), "
+            f"`{INCONCLUSIVE}` (the CI straddles the line), `{NOT_MEASURABLE}` (no figure within the budget). "
+            f"Speed-up: supported when ReSkill's steps to {pct(LEVEL)} over SPiRL's has a CI below 1 that does not "
+            f"exclude 1/{PAPER_SPEEDUP[0]:.0f}; not supported when its low end is above 1/{PAPER_SPEEDUP[0]:.0f}. "
             f"Ablations: P(ReSkill > ablation) with its CI above 0.5 (supported) or at most 0.5 (not supported).")
     header = ["claim", "task", "paper", "measured here", "verdict"]
     rows = [[r.claim, r.task, r.paper, r.measured, r.verdict] for r in rep.claims]

@@ -97,10 +97,10 @@ class ReSkillAgent(SkillAgent):
             self._norm_kind = config.normalize_obs
         self._rms = RunningMeanStd(self.ds)
         # NumPy fast paths for the per-step calls into the skill model (None: call the model itself)
-        self._np_normalize = numpy_state_normalizer(skill_model) if self._norm_kind == "model" else None
-        self._np_decode = numpy_decoder(skill_model, numpy_state_normalizer(skill_model))
-        self._np_prior_to_z = (numpy_prior_inverse(skill_model, numpy_state_normalizer(skill_model))
-                               if config.prior == "flow" else None)
+        np_normalize = numpy_state_normalizer(skill_model)  # the model's own normaliser, which decode applies
+        self._np_normalize = np_normalize if self._norm_kind == "model" else None
+        self._np_decode = numpy_decoder(skill_model, np_normalize)
+        self._np_prior_to_z = numpy_prior_inverse(skill_model, np_normalize) if config.prior == "flow" else None
 
         hl_seed, res_seed = (int(s) for s in np.random.SeedSequence([self.seed, 0xA6E47]).generate_state(2))
         self.hl = PPO(self.ds, self.dz, config.hl, seed=hl_seed % 2**31)
