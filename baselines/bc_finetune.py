@@ -250,7 +250,9 @@ class BCFinetuneSettings:
 
     rl: str = "sac"
     net_arch: list[int] = field(default_factory=lambda: [256, 256])
-    bc_epochs: int = 50
+    # Its own epochs, never the artifact profile's skill_epochs: the 8 that suit the skill model left the clone
+    # at 0.17 of fetch-place-multigoal against 0.48 at 40 (benchmarks/bc_modes.py, docs/methods.md).
+    bc_epochs: int = 40
     bc_lr: float = 1e-3
     bc_batch_size: int = 256
     log_std_init: float = -1.0  # exploration std exp(-1) = 0.37 around the cloned mean
@@ -299,8 +301,7 @@ class BCFinetune(Method):
     @staticmethod
     def bc_config(config: BCFinetuneConfig, settings: ArtifactSettings) -> BCConfig:
         m = config.method
-        epochs = m.bc_epochs if settings.skill_epochs is None else settings.skill_epochs
-        return BCConfig(epochs=epochs, lr=m.bc_lr, batch_size=m.bc_batch_size, seed=settings.seed)
+        return BCConfig(epochs=m.bc_epochs, lr=m.bc_lr, batch_size=m.bc_batch_size, seed=settings.seed)
 
     def artifacts(self, task, config: BCFinetuneConfig, settings: ArtifactSettings) -> dict[str, ArtifactSpec]:
         from reskill_bench.data.collect import demonstration_dataset

@@ -93,6 +93,20 @@ def test_bc_loss_falls(tmp_path):
     assert hist[-1]["train_mse"] < 0.8 * hist[0]["train_mse"]
 
 
+def test_bc_epochs_are_bcs_own_not_the_profiles_skill_epochs():
+    # The profile's skill_epochs (8 in `default`) suits the skill model; imposed on BC it left the clone at
+    # 0.17 of its demonstration task against 0.48 at 40 epochs (docs/methods.md).
+    from reskill_bench.methods import ARTIFACT_PROFILES
+
+    task, m = get_task("fetch-slippery-push"), get_method("bc-finetune")
+    default = ARTIFACT_PROFILES["default"]
+    assert default.skill_epochs == 8
+    for over, epochs in [({}, 40), ({"bc_epochs": 3}, 3)]:
+        cfg = m.make_config(over)
+        assert m.bc_config(cfg, default).epochs == epochs
+        assert m.artifacts(task, cfg, default)["bc_policy"].params["bc"]["epochs"] == epochs
+
+
 @pytest.mark.parametrize("rl,rl_fast", [
     ("sac", {"sac.learning_starts": 100, "sac.batch_size": 64, "sac.buffer_size": 5000}),
     ("ppo", {"ppo.n_steps": 128, "ppo.batch_size": 64, "ppo.n_epochs": 2}),

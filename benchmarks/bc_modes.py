@@ -1,0 +1,94 @@
+"""Why the BC policy fails its rung: clone each demonstrator alone, and both together, side by side.
+
+    python benchmarks/bc_modes.py [--epochs 8] [--eval-episodes 100] [--json out.json]
+
+``fetch-place-multigoal`` is demonstrated by two controllers, one per episode, on the same goal
+distribution: ``push`` (fingers closed, approach behind the block) and ``pick-and-place`` (open, grasp,
+lift). From the same state the two act differently, so the mean action an MSE regressor learns from their
+mixture may be neither. This script trains the harness's BC recipe (:func:`train_bc`, the SAC actor's tanh
+head, the default profile's dataset from the artifact store) on the push episodes, the pick-and-place
+episodes and all of them, and evaluates each clone with the trial runner's protocol (fixed evaluation
+seeds, deterministic actions, success at the last step) against the two demonstrators.
+
+If the single-mode clones succeed where the mixture does not, the mixture is what caps rung 10.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import time
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--epochs", type=int, default=8, help="BC epochs (the default profile's 8)")
+    p.add_argument("--eval-episodes", type=int, default=100)
+    p.add_argument("--task", default="fetch-place-multigoal")
+    p.add_argument("--json", default=None, help="also write the figures to this file")
+    args = p.parse_args()
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+    import numpy as np
+    import torch
+
+    from reskill_bench.baselines.bc_finetune import BCConfig, train_bc
+    from reskill_bench.baselines.scripted import ScriptedAgent
+    from reskill_bench.data.dataset import load_dataset
+    from reskill_bench.methods import ArtifactSettings, get_method
+    from reskill_bench.runner import evaluate, resolve_artifacts
+    from reskill_bench.tasks import get_task
+
+    torch.set_num_threads(1)
+    task = get_task(args.task)
+    method = get_method("bc-finetune")
+    config = method.make_config({}, task=task.name)
+    arts = resolve_artifacts(method.artifacts(task, config, ArtifactSettings()))
+    dataset = load_dataset(arts["dataset"])
+    names = sorted({e.attrs["demonstrator"] for e in dataset.episodes})
+
+    class Subset:  # what train_bc reads of a dataset: its episodes
+        def __init__(self, episodes):
+            self.episodes = episodes
+
+    class CloneAgent:
+        def __init__(self, policy):
+            self.policy = policy
+
+        def reset_episode(self) -> None:
+            pass
+
+        def act(self, obs, deterministic: bool = True):
+            x = torch.from_numpy(np.concatenate([obs["observation"], obs["desired_goal"]]).astype(np.float32))
+            with torch.no_grad():
+                return self.policy(x[None])[0].numpy()
+
+    bc = BCConfig(epochs=args.epochs)
+    rows: dict[str, dict] = {}
+    for name in names:  # the demonstrators themselves, for the bar
+        agent = ScriptedAgent(name, noise=0.0, seed=0)
+        rows[f"demonstrator {name}"] = {"success": evaluate(agent, task.make(), args.eval_episodes)["success_rate"]}
+        print(f"{'demonstrator ' + name:<40} success {rows[f'demonstrator {name}']['success']:.2f}", flush=True)
+    for label, keep in [*((f"BC on {n} only", [n]) for n in names), ("BC on both (the artifact's recipe)", names)]:
+        eps = [e for e in dataset.episodes if e.attrs["demonstrator"] in keep]
+        t0 = time.perf_counter()
+        policy, history = train_bc(Subset(eps), list(config.method.net_arch), True, bc)
+        r = evaluate(CloneAgent(policy), task.make(), args.eval_episodes)
+        rows[label] = {"success": r["success_rate"], "episodes": len(eps), "val_mse": history[-1]["val_mse"],
+                       "train_s": round(time.perf_counter() - t0, 1)}
+        print(f"{label:<40} success {r['success_rate']:.2f}  ({len(eps)} episodes, val MSE "
+              f"{history[-1]['val_mse']:.4f}, {rows[label]['train_s']} s)", flush=True)
+    print(f"\n{task.name}, {args.eval_episodes} fixed-seed episodes, BC {args.epochs} epochs "
+          f"({dataclasses.asdict(bc)}):")
+    for label, row in rows.items():
+        print(f"  {label:<40} {row['success']:.2f}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"task": task.name, "epochs": args.epochs, "eval_episodes": args.eval_episodes,
+                       "rows": rows}, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
