@@ -21,12 +21,12 @@ for SAC, none for PPO), and the two are separate artifacts. The exploration std 
 transitions (``sac.learning_starts``) come from the BC policy instead of SB3's uniform random actions, so the
 first experience the critic sees is the demonstrations' behaviour.
 
-Measured (``benchmarks/sanity_bc_finetune.py --episodes 10000 --bc-epochs 8``, 50 fixed-seed episodes of
-fetch-slippery-push at env step 0): the BC policy succeeds in 22 % of episodes with ``rl=ppo`` (linear head)
-and 14 % with ``rl=sac`` (tanh head), where SAC and PPO from scratch succeed in none. The demonstrations run
-to the horizon with the controllers holding the block, so the clone can learn to hold. A likely limit, not
-measured apart: the push / pick-and-place mixture is bimodal for an MSE regressor (the scripted push
-controller alone gets 90 %).
+Measured (``sweeps/ladder-bc.yaml``, ladder rungs 10 and 11; 100 fixed-seed episodes at env step 0, the
+default profile's 10,000 demonstrations, BC 40 epochs): the BC policy (``rl=sac``, tanh head) succeeds in 48 %
+of ``fetch-place-multigoal``'s episodes, whose demonstrators succeed in 95-100 %, and in 27 % of
+``fetch-slippery-push``'s, where SAC from scratch succeeds in none. The demonstrations run to the horizon with
+the controllers holding the block, so the clone can learn to hold. ``benchmarks/bc_modes.py`` clones each
+demonstrator alone: the push / pick-and-place mixture is not what caps it (docs/methods.md).
 
 Settings: BC fields below (``bc_epochs=...``), ``sac.<field>`` / ``ppo.<field>`` for the RL learner (the
 fields of the ``sac``/``ppo`` methods, e.g. ``sac.learning_starts=1000``); ``net_arch`` is shared by both.

@@ -17,7 +17,9 @@ from reskill_bench.methods import ArtifactSettings
 from reskill_bench.runner import TrialConfig, resolve_config
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
-CONFIGS = sorted(p for p in RESULTS.rglob("config.json") if (p.parent / "summary.json").exists())
+# superseded/ holds runs a sweep replaced because their config changed: by definition they no longer resolve
+CONFIGS = sorted(p for p in RESULTS.rglob("config.json")
+                 if (p.parent / "summary.json").exists() and "superseded" not in p.relative_to(RESULTS).parts)
 
 
 def _artifacts(recorded: dict) -> ArtifactSettings:
