@@ -14,6 +14,10 @@
 # ~3 min a trial, spirl ~4.5 min, parrot ~45 min (30-48 env steps/s, not the ~100-150 of a free core). At
 # that rate the SAC-based methods alone take ~20 core-hours, so the sweep runs over its 16-hour plan.
 #
+# Commits: every trial runs at 97d3e41 (each trial's provenance.json records it) except bc-finetune's, which
+# run at 952dfa2: there BC trains its own 40 epochs instead of the profile's 8 (0.17 -> 0.48 on its
+# demonstration task, docs/methods.md); nothing else a bc-finetune trial runs changed between the two.
+#
 # Resumable from committed results on a fresh clone: complete trials are skipped; the dataset is rebuilt
 # byte-identically from its key; the trained models are imported from results/cpu-paper/artifacts/.
 name: cpu-paper
