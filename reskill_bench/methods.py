@@ -72,6 +72,15 @@ class ArtifactSpec:
         return {"params": dict(self.params),
                 "deps": {name: {"kind": d.kind, **d.key_params()} for name, d in sorted(self.deps.items())}}
 
+    def store_key(self) -> str | None:
+        """The store key this spec builds to, when its params alone decide it; None for a spec with a recipe
+        of its own (a skill model's key includes its dataset file's content hash, known only once built)."""
+        if self.resolver is not None:
+            return None
+        from reskill_bench.store import ArtifactStore
+
+        return ArtifactStore.key(self.kind, self.key_params())
+
 
 @dataclass(frozen=True)
 class ArtifactSettings:

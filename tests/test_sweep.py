@@ -168,6 +168,36 @@ def test_spec_change_reruns_only_changed_trials(local_ray, tmp_path):
     assert len(list((out / "superseded").rglob("metrics.csv"))) == 2  # the old runs are kept
 
 
+def test_complete_trial_on_a_changed_artifact_is_stale(tmp_path):
+    """A recipe change that the trial config does not hold (BC's epochs once came from the artifact profile)
+    still re-runs the trial: summary.json records the artifact's key, and it must be the one built today."""
+    import json
+
+    from reskill_bench.sweep.driver import changed_artifacts, classify
+    from reskill_bench.runner import RunDir
+    from reskill_bench.sweep.spec import trial_artifacts
+
+    path = write_spec(tmp_path / "s.yaml", methods={"bc-finetune": {}}, seeds=1, artifacts="small")
+    out = tmp_path / "results"
+    (trial,) = expand(load_spec(path)[0])
+    specs = trial_artifacts(trial)
+    key = specs["bc_policy"].store_key()
+    assert key is not None and specs["dataset"].store_key() is None  # the dataset has a recipe of its own
+    run = out / trial.run_path
+    run.mkdir(parents=True)
+    (run / "config.json").write_text(json.dumps({"hash": trial.config_hash}))
+
+    def finished(bc_key: str) -> None:
+        (run / "summary.json").write_text(json.dumps({"status": "complete", "config_hash": trial.config_hash,
+            "artifacts": {"bc_policy": f"/cache/bc-policy/{bc_key}", "dataset": "/cache/dataset/0000/data.hdf5"}}))
+
+    finished(key)
+    assert classify([trial], out)["complete"] == [trial]
+    finished("0123456789abcdef")  # trained on a BC policy the current recipe no longer builds
+    assert classify([trial], out)["stale"] == [trial]
+    assert changed_artifacts(trial, RunDir(run)) == ["bc_policy"]
+
+
 # ---------------------------------------------------------------------------------------------------
 # a real cluster head on 127.0.0.1
 # ---------------------------------------------------------------------------------------------------

@@ -15,7 +15,8 @@ EXAMPLES = """examples:
   ray start --head --port 6379 && reskill-bench sweep cpu.yaml --address 127.0.0.1:6379
 
 Running a sweep again runs only what is missing: complete trials are skipped, interrupted ones resume from
-their checkpoints, and trials whose config changed run afresh (the old run is moved to superseded/).
+their checkpoints, and trials whose config (or a trained-on artifact's key) changed run afresh (the old run is
+moved to superseded/).
 On a multi-node cluster, --out and $RESKILL_BENCH_CACHE must be on storage every node sees.
 """
 

@@ -9,7 +9,9 @@ a second sweep on it refuses. A ``resources.cpus_per_trial`` larger than the clu
 before any trial is submitted (Ray would otherwise wait for ever for a node that large).
 
 What a re-run does, trial by trial: a complete trial whose config hash is unchanged is skipped; one whose
-config changed is moved to ``superseded/`` (nothing is deleted) and runs afresh; an incomplete one resumes
+config changed, or that was trained on an artifact the current code would build differently (a BC policy
+whose recipe changed, say: the trial's config does not hold it, ``summary.json`` records its key), is moved
+to ``superseded/`` (nothing is deleted) and runs afresh; an incomplete one resumes
 from its checkpoint. A trial that raises, or whose worker process dies, is run again up to
 ``resources.max_retries`` times (resuming from its checkpoint), then recorded as failed with its error.
 """
@@ -57,7 +59,8 @@ class SweepResult:
 # Planning (no Ray needed)
 # -------------------------------------------------------------------------------------------------
 def classify(trials: list[Trial], out_dir: Path) -> dict[str, list[Trial]]:
-    """Split trials into complete / stale (other config on disk) / pending (new or partial)."""
+    """Split trials into complete / stale (other config on disk, or a changed artifact) / pending (new or
+    partial)."""
     groups: dict[str, list[Trial]] = {"complete": [], "stale": [], "pending": []}
     for t in trials:
         run = RunDir(out_dir / t.run_path)
@@ -70,10 +73,31 @@ def classify(trials: list[Trial], out_dir: Path) -> dict[str, list[Trial]]:
         if old_hash is not None and old_hash != t.config_hash:
             groups["stale"].append(t)
         elif old_hash == t.config_hash and run.status() == "complete":
-            groups["complete"].append(t)
+            groups["stale" if changed_artifacts(t, run) else "complete"].append(t)
         else:
             groups["pending"].append(t)
     return groups
+
+
+def changed_artifacts(t: Trial, run: RunDir) -> list[str]:
+    """The artifacts a complete trial was trained on whose key differs from what the current code builds.
+
+    Only artifacts whose key follows from their params are compared (see :meth:`ArtifactSpec.store_key`);
+    the recorded key is the path component after the artifact's kind in ``summary.json``'s ``artifacts``.
+    """
+    try:
+        recorded = read_json(run.summary).get("artifacts") or {}
+    except (OSError, ValueError):
+        return []
+    changed = []
+    for name, spec in trial_artifacts(t).items():
+        expected, path = spec.store_key(), recorded.get(name)
+        if expected is None or not isinstance(path, str):
+            continue
+        parts = Path(path).parts
+        if spec.kind in parts[:-1] and parts[parts.index(spec.kind) + 1] != expected:
+            changed.append(name)
+    return changed
 
 
 def artifact_levels(trials: list[Trial]) -> tuple[list[list[ArtifactSpec]], dict[str, list[str]]]:
