@@ -1,6 +1,6 @@
 """Why the BC policy fails its rung: clone each demonstrator alone, and both together, side by side.
 
-    python benchmarks/bc_modes.py [--epochs 8] [--eval-episodes 100] [--json out.json]
+    python benchmarks/bc_modes.py [--epochs 40] [--eval-episodes 100] [--json out.json]
 
 ``fetch-place-multigoal`` is demonstrated by two controllers, one per episode, on the same goal
 distribution: ``push`` (fingers closed, approach behind the block) and ``pick-and-place`` (open, grasp,
@@ -24,7 +24,7 @@ import time
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--epochs", type=int, default=8, help="BC epochs (the default profile's 8)")
+    p.add_argument("--epochs", type=int, default=None, help="BC epochs (default: the method's bc_epochs, 40)")
     p.add_argument("--eval-episodes", type=int, default=100)
     p.add_argument("--task", default="fetch-place-multigoal")
     p.add_argument("--json", default=None, help="also write the figures to this file")
@@ -37,7 +37,7 @@ def main() -> None:
     from reskill_bench.baselines.bc_finetune import BCConfig, train_bc
     from reskill_bench.baselines.scripted import ScriptedAgent
     from reskill_bench.data.dataset import load_dataset
-    from reskill_bench.methods import ArtifactSettings, get_method
+    from reskill_bench.methods import ARTIFACT_PROFILES, get_method
     from reskill_bench.runner import evaluate, resolve_artifacts
     from reskill_bench.tasks import get_task
 
@@ -45,7 +45,7 @@ def main() -> None:
     task = get_task(args.task)
     method = get_method("bc-finetune")
     config = method.make_config({}, task=task.name)
-    arts = resolve_artifacts(method.artifacts(task, config, ArtifactSettings()))
+    arts = resolve_artifacts(method.artifacts(task, config, ARTIFACT_PROFILES["default"]))
     dataset = load_dataset(arts["dataset"])
     names = sorted({e.attrs["demonstrator"] for e in dataset.episodes})
 
@@ -65,7 +65,7 @@ def main() -> None:
             with torch.no_grad():
                 return self.policy(x[None])[0].numpy()
 
-    bc = BCConfig(epochs=args.epochs)
+    bc = BCConfig(epochs=args.epochs or config.method.bc_epochs)
     rows: dict[str, dict] = {}
     for name in names:  # the demonstrators themselves, for the bar
         agent = ScriptedAgent(name, noise=0.0, seed=0)
@@ -80,13 +80,13 @@ def main() -> None:
                        "train_s": round(time.perf_counter() - t0, 1)}
         print(f"{label:<40} success {r['success_rate']:.2f}  ({len(eps)} episodes, val MSE "
               f"{history[-1]['val_mse']:.4f}, {rows[label]['train_s']} s)", flush=True)
-    print(f"\n{task.name}, {args.eval_episodes} fixed-seed episodes, BC {args.epochs} epochs "
+    print(f"\n{task.name}, {args.eval_episodes} fixed-seed episodes, BC {bc.epochs} epochs "
           f"({dataclasses.asdict(bc)}):")
     for label, row in rows.items():
         print(f"  {label:<40} {row['success']:.2f}")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"task": task.name, "epochs": args.epochs, "eval_episodes": args.eval_episodes,
+            json.dump({"task": task.name, "epochs": bc.epochs, "eval_episodes": args.eval_episodes,
                        "rows": rows}, f, indent=1)
 
 
