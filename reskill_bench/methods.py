@@ -55,6 +55,8 @@ class ArtifactSpec:
     #: ``probe(store)`` -> whether the artifact is already built (for ``sweep --dry-run``); default: the
     #: store's key of (kind, key_params())
     probe: Callable[[Any], bool] | None = field(default=None, compare=False, repr=False)
+    #: for a spec with a resolver whose key still follows from its params (datasets): ``key_fn()`` -> that key
+    key_fn: Callable[[], str] | None = field(default=None, compare=False, repr=False)
 
     def identity(self) -> str:
         """Equal for artifacts that are the same build (used to build each once per sweep)."""
@@ -74,9 +76,10 @@ class ArtifactSpec:
 
     def store_key(self) -> str | None:
         """The store key this spec builds to, when its params alone decide it; None for a spec with a recipe
-        of its own (a skill model's key includes its dataset file's content hash, known only once built)."""
+        of its own that says nothing (a skill model's key includes its dataset file's content hash, known
+        only once built)."""
         if self.resolver is not None:
-            return None
+            return self.key_fn() if self.key_fn is not None else None
         from reskill_bench.store import ArtifactStore
 
         return ArtifactStore.key(self.kind, self.key_params())

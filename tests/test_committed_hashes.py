@@ -1,4 +1,5 @@
-"""Every committed run must still resolve to the hash it was recorded under.
+"""Every committed run must still resolve to the hash it was recorded under, and to the artifacts it was
+trained on.
 
 A trial's hash names its run and checkpoint: a sweep skips a complete trial only when the hash the current
 code resolves equals the one in ``config.json``. A refactor that moves a method class or renames a config
@@ -43,3 +44,19 @@ def test_committed_run_resolves_to_its_hash(path: Path):
     *_, resolved = resolve_config(trial)
     assert json.loads(json.dumps(resolved["method_config"])) == recorded["method_config"]
     assert resolved["hash"] == recorded["hash"]
+
+
+SWEEPS = sorted(p.parent for p in RESULTS.rglob("sweep.yaml") if "superseded" not in p.relative_to(RESULTS).parts)
+
+
+@pytest.mark.parametrize("out", SWEEPS, ids=lambda p: str(p.relative_to(RESULTS)))
+def test_committed_runs_were_trained_on_todays_artifacts(out: Path):
+    """A recipe change the trial config does not hold (an artifact's epochs, a demonstrator's version)
+    would leave committed results describing artifacts the code no longer builds; a sweep would re-run them."""
+    from reskill_bench.runner import RunDir
+    from reskill_bench.sweep.driver import changed_artifacts, classify
+    from reskill_bench.sweep.spec import expand, load_spec
+
+    trials = expand(load_spec(out / "sweep.yaml")[0])
+    stale = classify(trials, out)["stale"]
+    assert not stale, [(str(t.run_path), changed_artifacts(t, RunDir(out / t.run_path))) for t in stale]

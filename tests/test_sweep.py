@@ -181,21 +181,24 @@ def test_complete_trial_on_a_changed_artifact_is_stale(tmp_path):
     out = tmp_path / "results"
     (trial,) = expand(load_spec(path)[0])
     specs = trial_artifacts(trial)
-    key = specs["bc_policy"].store_key()
-    assert key is not None and specs["dataset"].store_key() is None  # the dataset has a recipe of its own
+    key, data_key = specs["bc_policy"].store_key(), specs["dataset"].store_key()
+    assert key is not None and data_key is not None
     run = out / trial.run_path
     run.mkdir(parents=True)
     (run / "config.json").write_text(json.dumps({"hash": trial.config_hash}))
 
-    def finished(bc_key: str) -> None:
+    def finished(bc_key: str, dataset_key: str) -> None:
         (run / "summary.json").write_text(json.dumps({"status": "complete", "config_hash": trial.config_hash,
-            "artifacts": {"bc_policy": f"/cache/bc-policy/{bc_key}", "dataset": "/cache/dataset/0000/data.hdf5"}}))
+            "artifacts": {"bc_policy": f"/dataset/bc-policy/{bc_key}",
+                          "dataset": f"/dataset/dataset/{dataset_key}/data.hdf5"}}))
 
-    finished(key)
+    finished(key, data_key)
     assert classify([trial], out)["complete"] == [trial]
-    finished("0123456789abcdef")  # trained on a BC policy the current recipe no longer builds
+    finished("0123456789abcdef", data_key)  # trained on a BC policy the current recipe no longer builds
     assert classify([trial], out)["stale"] == [trial]
     assert changed_artifacts(trial, RunDir(run)) == ["bc_policy"]
+    finished(key, "0123456789abcdef")  # or on other demonstrations
+    assert changed_artifacts(trial, RunDir(run)) == ["dataset"]
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -414,4 +414,5 @@ def demonstration_dataset(task, settings, *, purpose: str = "learn skills from")
                                                      episode_end=settings.episode_end,
                                                      noise_period=settings.noise_period),
         probe=lambda store: stored_dataset_file(store, params) is not None,
+        key_fn=lambda: ArtifactStore.key(DATASET_KIND, params, RECIPE_VERSION),
     )

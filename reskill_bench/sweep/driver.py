@@ -82,8 +82,9 @@ def classify(trials: list[Trial], out_dir: Path) -> dict[str, list[Trial]]:
 def changed_artifacts(t: Trial, run: RunDir) -> list[str]:
     """The artifacts a complete trial was trained on whose key differs from what the current code builds.
 
-    Only artifacts whose key follows from their params are compared (see :meth:`ArtifactSpec.store_key`);
-    the recorded key is the path component after the artifact's kind in ``summary.json``'s ``artifacts``.
+    Only artifacts whose key follows from their params are compared (see :meth:`ArtifactSpec.store_key`:
+    datasets, BC policies, SPiRL models, PARROT flows; not skill models); the recorded key is the path
+    component after the artifact's kind in ``summary.json``'s ``artifacts``.
     """
     try:
         recorded = read_json(run.summary).get("artifacts") or {}
@@ -94,8 +95,9 @@ def changed_artifacts(t: Trial, run: RunDir) -> list[str]:
         expected, path = spec.store_key(), recorded.get(name)
         if expected is None or not isinstance(path, str):
             continue
-        parts = Path(path).parts
-        if spec.kind in parts[:-1] and parts[parts.index(spec.kind) + 1] != expected:
+        parts = Path(path).parts  # <store>/<kind>/<key>[/<file>]: the last <kind> with something after it
+        at = [i for i, part in enumerate(parts[:-1]) if part == spec.kind]
+        if at and parts[at[-1] + 1] != expected:
             changed.append(name)
     return changed
 
