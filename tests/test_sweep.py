@@ -173,7 +173,7 @@ def test_complete_trial_on_a_changed_artifact_is_stale(tmp_path):
     still re-runs the trial: summary.json records the artifact's key, and it must be the one built today."""
     import json
 
-    from reskill_bench.sweep.driver import changed_artifacts, classify
+    from reskill_bench.sweep.driver import changed_artifacts, classify, stale_reason
     from reskill_bench.runner import RunDir
     from reskill_bench.sweep.spec import trial_artifacts
 
@@ -197,6 +197,7 @@ def test_complete_trial_on_a_changed_artifact_is_stale(tmp_path):
     finished("0123456789abcdef", data_key)  # trained on a BC policy the current recipe no longer builds
     assert classify([trial], out)["stale"] == [trial]
     assert changed_artifacts(trial, RunDir(run)) == ["bc_policy"]
+    assert stale_reason(trial, out) == "trained on a bc_policy built differently today"
     finished(key, "0123456789abcdef")  # or on other demonstrations
     assert changed_artifacts(trial, RunDir(run)) == ["dataset"]
 

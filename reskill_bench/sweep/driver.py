@@ -79,6 +79,12 @@ def classify(trials: list[Trial], out_dir: Path) -> dict[str, list[Trial]]:
     return groups
 
 
+def stale_reason(t: Trial, out_dir: Path) -> str:
+    """Why a stale trial runs afresh, in a few words."""
+    changed = changed_artifacts(t, RunDir(out_dir / t.run_path))
+    return f"trained on a {', '.join(changed)} built differently today" if changed else "config changed"
+
+
 def changed_artifacts(t: Trial, run: RunDir) -> list[str]:
     """The artifacts a complete trial was trained on whose key differs from what the current code builds.
 
@@ -138,7 +144,8 @@ def describe(spec: SweepSpec, out_dir: Path, store) -> str:
         s = state[str(t.run_path)]
         if s == "pending" and RunDir(run).config.exists():
             s = "resume"
-        lines.append(f"  [{s:<8}] {t.task:<22} {t.label:<22} seed {t.seed:<3} config {t.config_hash}")
+        why = f" ({stale_reason(t, out_dir)})" if s == "stale" else ""
+        lines.append(f"  [{s:<8}] {t.task:<22} {t.label:<22} seed {t.seed:<3} config {t.config_hash}{why}")
     levels, users = artifact_levels(trials)
     n = sum(len(level) for level in levels)
     lines.append(f"artifacts: {n}")
@@ -242,7 +249,8 @@ def _run_locked(spec, trials, out_dir: Path, cache: Path, address, parallel, pro
     groups = classify(trials, out_dir)
     result = SweepResult(total=len(trials), skipped=[str(t.run_path) for t in groups["complete"]])
     _write_spec(out_dir, spec, spec_text)
-    for t in groups["stale"]:  # a changed config: keep the old run, out of the way
+    for t in groups["stale"]:  # a changed config or artifact: keep the old run, out of the way
+        log(f"{t.run_path}: {stale_reason(t, out_dir)}; the old run moves to superseded/")
         src = out_dir / t.run_path
         dst = out_dir / "superseded" / t.run_path.parent / f"{t.run_path.name}-{time.strftime('%Y%m%dT%H%M%S')}"
         dst.parent.mkdir(parents=True, exist_ok=True)
