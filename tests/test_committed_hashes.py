@@ -60,3 +60,26 @@ def test_committed_runs_were_trained_on_todays_artifacts(out: Path):
     trials = expand(load_spec(out / "sweep.yaml")[0])
     stale = classify(trials, out)["stale"]
     assert not stale, [(str(t.run_path), changed_artifacts(t, RunDir(out / t.run_path))) for t in stale]
+
+
+REPORTED = sorted(p.parent.parent for p in RESULTS.rglob("tables/claims.md"))
+
+
+@pytest.mark.parametrize("out", REPORTED, ids=lambda p: str(p.relative_to(RESULTS)))
+def test_committed_report_regenerates_byte_for_byte(out: Path, tmp_path: Path):
+    """`reskill-bench report` on a committed sweep's complete runs gives back its committed tables."""
+    import shutil
+
+    from reskill_bench.cli import main
+
+    copy = tmp_path / out.name
+    (copy / "runs").mkdir(parents=True)
+    shutil.copy(out / "sweep.yaml", copy / "sweep.yaml")
+    for summary in (out / "runs").rglob("summary.json"):  # complete runs only: what a commit holds
+        run = summary.parent
+        shutil.copytree(run, copy / run.relative_to(out), ignore=shutil.ignore_patterns("tb", ".*"))
+    assert main(["report", str(copy), "--no-plots"]) == 0
+    committed = sorted(p.name for p in (out / "tables").iterdir())
+    assert sorted(p.name for p in (copy / "tables").iterdir()) == committed
+    for name in committed:
+        assert (copy / "tables" / name).read_bytes() == (out / "tables" / name).read_bytes(), name
