@@ -53,15 +53,15 @@ def main() -> None:
         def __init__(self, episodes):
             self.episodes = episodes
 
-    class CloneAgent:
-        def __init__(self, policy):
-            self.policy = policy
+    class CloneAgent:  # the BC policy on the task's skill-state projection, as bc-finetune's actor sees it
+        def __init__(self, policy, project):
+            self.policy, self.project = policy, project
 
         def reset_episode(self) -> None:
             pass
 
         def act(self, obs, deterministic: bool = True):
-            x = torch.from_numpy(np.concatenate([obs["observation"], obs["desired_goal"]]).astype(np.float32))
+            x = torch.from_numpy(self.project(obs).astype(np.float32))
             with torch.no_grad():
                 return self.policy(x[None])[0].numpy()
 
@@ -75,7 +75,8 @@ def main() -> None:
         eps = [e for e in dataset.episodes if e.attrs["demonstrator"] in keep]
         t0 = time.perf_counter()
         policy, history = train_bc(Subset(eps), list(config.method.net_arch), True, bc)
-        r = evaluate(CloneAgent(policy), task.make(), args.eval_episodes)
+        env = task.make()
+        r = evaluate(CloneAgent(policy, env.unwrapped.skill_state), env, args.eval_episodes)
         rows[label] = {"success": r["success_rate"], "episodes": len(eps), "val_mse": history[-1]["val_mse"],
                        "train_s": round(time.perf_counter() - t0, 1)}
         print(f"{label:<40} success {r['success_rate']:.2f}  ({len(eps)} episodes, val MSE "

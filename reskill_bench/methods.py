@@ -67,7 +67,7 @@ class ArtifactSpec:
     def exists(self, store) -> bool:
         if self.probe is not None:
             return bool(self.probe(store))
-        return store.exists(self.kind, store.key(self.kind, self.key_params()))
+        return store.exists(self.kind, self.store_key())
 
     def key_params(self) -> dict[str, Any]:
         """What the store hashes: own params plus the identity of every dependency."""
