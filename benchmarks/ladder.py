@@ -168,6 +168,20 @@ def _success_at(runs, label: str, task: str, step: int) -> np.ndarray:
     return np.array(out)
 
 
+def _partial(sweep: str, runs, label: str, task: str) -> list[dict[str, Any]]:
+    """Unfinished runs' last logged evaluation (metrics.csv, no summary.json yet): progress, not a measurement."""
+    from reskill_bench.analysis.curves import read_metrics
+
+    out = []
+    for r in runs:
+        metrics = LADDER / sweep / r.path / "metrics.csv"
+        if r.label == label and r.task == task and r.status != "complete" and metrics.exists():
+            last = read_metrics(metrics).dropna(subset=["success_rate"]).iloc[-1]
+            out.append({"seed": r.seed, "env_steps": int(last["env_steps"]),
+                        "success_rate": float(last["success_rate"])})
+    return out
+
+
 def _budget(info, default: int) -> int:
     return int(info.env_steps) if info else default
 
@@ -185,6 +199,11 @@ def rung_final(k: int, method: str, task: str, target: float, steps: int, why: s
             "passed": bool(len(vals) >= 2 and m >= target)}
     if not len(vals):
         rung["note"] = f"not measured: run python benchmarks/ladder.py --run {k}"
+        partial = _partial(SWEEPS[k], runs, method, task)
+        if partial:
+            rung["partial"] = partial
+            rung["note"] += "; unfinished runs' last evaluations: " + ", ".join(
+                f"seed {p['seed']} {p['success_rate']:.2f} at {p['env_steps']:,}" for p in partial)
     elif seeds and len(vals) < seeds:
         rung["note"] = f"{len(vals)} of the sweep's seeds complete"
     return rung
