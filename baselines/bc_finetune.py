@@ -315,7 +315,7 @@ class BCFinetune(Method):
             deps={"dataset": dataset},
             build=lambda out, deps: build_bc_policy(out, Path(deps["dataset"]), arch, squash, bc),
         )
-        return {"dataset": dataset, "bc_policy": policy}
+        return {"dataset": dataset.recorded(), "bc_policy": policy}
 
     def build_agent(self, task, config: BCFinetuneConfig, seed, artifacts, env_fn):
         policy = load_bc_policy(artifacts["bc_policy"])

@@ -331,7 +331,7 @@ class Parrot(Method):
         dataset = demonstration_dataset(task, settings, purpose="learn a prior from")
         flow = ArtifactSpec(kind=FLOW_KIND, params={"recipe_version": RECIPE_VERSION, "config": flow_cfg.to_dict()},
                             deps={"dataset": dataset}, build=lambda out, deps: _build_flow(out, deps, flow_cfg))
-        return {"dataset": dataset, "parrot_flow": flow}
+        return {"dataset": dataset.recorded(), "parrot_flow": flow}
 
     def build_agent(self, task, config: ParrotConfig, seed, artifacts, env_fn) -> ParrotAgent:
         from stable_baselines3 import SAC

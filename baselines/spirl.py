@@ -342,7 +342,7 @@ class Spirl(Method):
         dataset = demonstration_dataset(task, settings, purpose="learn skills from")
         model = ArtifactSpec(kind=MODEL_KIND, params={"recipe_version": RECIPE_VERSION, "config": skills.to_dict()},
                              deps={"dataset": dataset}, build=lambda out, deps: build_spirl_model(out, deps, skills))
-        return {"dataset": dataset, "spirl_model": model}
+        return {"dataset": dataset.recorded(), "spirl_model": model}
 
     def build_agent(self, task, config: SpirlConfig, seed, artifacts, env_fn) -> SpirlAgent:
         model = load_spirl_model(artifacts["spirl_model"])

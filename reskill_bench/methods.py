@@ -57,6 +57,14 @@ class ArtifactSpec:
     probe: Callable[[Any], bool] | None = field(default=None, compare=False, repr=False)
     #: for a spec with a resolver whose key still follows from its params (datasets): ``key_fn()`` -> that key
     key_fn: Callable[[], str] | None = field(default=None, compare=False, repr=False)
+    #: for a spec with a resolver: ``locate(store)`` -> the complete artifact's path (the form the resolver
+    #: returns), or None, without building anything; it also answers :meth:`exists` when there is no probe
+    locate: Callable[[Any], Path | None] | None = field(default=None, compare=False, repr=False)
+    #: a method's entry that it names only so that the trial records its key (the dataset a prior was trained
+    #: from: ``sweep`` re-runs a trial when that key changes) and whose path its agent never reads: it is
+    #: built only when an artifact that depends on it must be built, so a store holding the shipped prior
+    #: needs no dataset; the agent gets the path it has or would have in the store
+    record_only: bool = field(default=False, compare=False)
 
     def identity(self) -> str:
         """Equal for artifacts that are the same build (used to build each once per sweep)."""
@@ -67,7 +75,23 @@ class ArtifactSpec:
     def exists(self, store) -> bool:
         if self.probe is not None:
             return bool(self.probe(store))
+        if self.locate is not None:
+            return self.locate(store) is not None
         return store.exists(self.kind, self.store_key())
+
+    def find(self, store) -> Path | None:
+        """The complete artifact's path if the store holds it, found without touching its dependencies
+        (an artifact that exists needs none of them); None if it must be built."""
+        if self.locate is not None:
+            return self.locate(store)
+        if self.resolver is not None:  # its own recipe decides where it lives: only it can say
+            return None
+        key = self.store_key()
+        return store.path(self.kind, key) if store.exists(self.kind, key) else None
+
+    def recorded(self) -> ArtifactSpec:
+        """This spec as a :attr:`record_only` entry of a method's artifacts."""
+        return dataclasses.replace(self, record_only=True)
 
     def key_params(self) -> dict[str, Any]:
         """What the store hashes: own params plus the identity of every dependency."""

@@ -110,7 +110,9 @@ def default_cache_dir() -> Path:
 
 
 def resolve_artifacts(specs: Mapping[str, ArtifactSpec], store=None) -> dict[str, Path]:
-    """Built paths of the given artifacts (and their dependencies), building what the store lacks."""
+    """Built paths of the given artifacts, building what the store lacks and what that needs: an artifact
+    already in the store is used as it is, without its dependencies; a record-only entry gets the path it
+    has or would have in the store (see :attr:`ArtifactSpec.record_only`)."""
     if not specs:
         return {}
     from reskill_bench.store import ArtifactStore
@@ -118,12 +120,22 @@ def resolve_artifacts(specs: Mapping[str, ArtifactSpec], store=None) -> dict[str
     store = store or ArtifactStore()
 
     def resolve(spec: ArtifactSpec) -> Path:
+        found = spec.find(store)
+        if found is not None:  # complete: its dependencies are not needed (a shipped prior, no dataset)
+            return Path(found)
         deps = {name: resolve(d) for name, d in spec.deps.items()}
         if spec.resolver is not None:
             return Path(spec.resolver(store, deps))
         return store.build(spec.kind, spec.key_params(), lambda out: spec.build(Path(out), deps))
 
-    return {name: resolve(spec) for name, spec in specs.items()}
+    paths = {name: resolve(spec) for name, spec in specs.items() if not spec.record_only}
+    for name, spec in specs.items():  # after the rest, which build them if they need them
+        if spec.record_only:
+            key = spec.store_key()
+            if key is None:
+                raise ValueError(f"artifact {name}: record_only needs a key that follows from its params")
+            paths[name] = Path(spec.find(store) or store.path(spec.kind, key))
+    return {name: paths[name] for name in specs}
 
 
 def evaluate(agent, env, episodes: int, seed_base: int = EVAL_SEED_BASE) -> dict[str, float]:

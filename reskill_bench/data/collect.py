@@ -413,6 +413,6 @@ def demonstration_dataset(task, settings, *, purpose: str = "learn skills from")
                                                      workers=settings.dataset_workers, store=store, progress=False,
                                                      episode_end=settings.episode_end,
                                                      noise_period=settings.noise_period),
-        probe=lambda store: stored_dataset_file(store, params) is not None,
+        locate=lambda store: stored_dataset_file(store, params),
         key_fn=lambda: ArtifactStore.key(DATASET_KIND, params, RECIPE_VERSION),
     )

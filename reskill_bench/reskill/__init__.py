@@ -66,8 +66,8 @@ class ReSkill(Method):
                                   skills=get_config(preset, skill_over))
 
     def artifacts(self, task, config: ReSkillTrialConfig, settings: ArtifactSettings) -> dict[str, ArtifactSpec]:
-        from reskill_bench.data.collect import demonstration_dataset
-        from reskill_bench.reskill.build import build_skill_model
+        from reskill_bench.data.collect import demonstration_dataset, stored_dataset_file
+        from reskill_bench.reskill.build import build_skill_model, find_skill_model
 
         skills = profile_skill_config(config.skills, settings)
         dataset = demonstration_dataset(task, settings)
@@ -76,9 +76,10 @@ class ReSkill(Method):
             kind="skill-model", params={"model": "reskill", "config": dataclasses.asdict(skills)},
             deps={"dataset": dataset},
             resolver=lambda store, deps: build_skill_model(deps["dataset"], skills, store=store)[0],
-            probe=lambda store: _skill_model_exists(store, data_params, skills),
+            locate=lambda store: find_skill_model(store, stored_dataset_file(store, data_params), dataset.store_key(),
+                                                  skills),
         )
-        return {"dataset": dataset, "skill_model": model}
+        return {"dataset": dataset.recorded(), "skill_model": model}
 
     def build_agent(self, task, config: ReSkillTrialConfig, seed, artifacts, env_fn):
         from reskill_bench.reskill.build import MODEL_FILE
@@ -117,14 +118,3 @@ def profile_skill_config(skills: SkillConfig, settings: ArtifactSettings) -> Ski
         changes = {k: v for k, v in settings.skill_overrides if getattr(skills, k) == getattr(preset, k)}
         skills = dataclasses.replace(skills, **changes)
     return skills
-
-
-def _skill_model_exists(store, data_params, skills: SkillConfig) -> bool:
-    from reskill_bench.data.collect import stored_dataset_file
-    from reskill_bench.reskill import build
-
-    data = stored_dataset_file(store, data_params)
-    if data is None:
-        return False
-    params = build.artifact_params("reskill", build.dataset_hash(data), skills)
-    return store.exists(build.KIND, store.key(build.KIND, params, build.RECIPE_VERSION))

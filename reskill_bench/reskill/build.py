@@ -102,6 +102,40 @@ def _velocity_dims(metadata: dict[str, Any]) -> tuple[int, ...]:
         return ()
 
 
+def find_skill_model(store, dataset_file: Path | None, dataset_key: str | None, config: SkillConfig, *,
+                     model: str = "reskill") -> Path | None:
+    """The stored skill model for ``config`` on a dataset, found without building anything; None if absent.
+
+    With the dataset file here, its content hash gives the key, exactly as :func:`build_skill_model` computes
+    it. Without it (a fresh machine that imported a shipped skill model), the store's skill models are
+    searched for one trained with ``config`` on the dataset of store key ``dataset_key``, as its manifest's
+    ``dataset_path`` records: the dataset's key fixes everything it is built from, and the model found is the
+    very one the shipped results were trained with, so the dataset need not be rebuilt to use it.
+    """
+    from reskill_bench.store import canonical_json
+
+    if dataset_file is not None:
+        key = store.key(KIND, artifact_params(model, dataset_hash(dataset_file), config), RECIPE_VERSION)
+        return store.path(KIND, key) if store.exists(KIND, key) else None
+    if dataset_key is None:
+        return None
+    want = canonical_json({"model": model, "config": config.to_dict()})
+    for key in store.list(KIND):
+        manifest = store.manifest(KIND, key)
+        params = manifest.get("params") or {}
+        if (manifest.get("version") == RECIPE_VERSION and trained_on_dataset_key(manifest) == dataset_key
+                and canonical_json({"model": params.get("model"), "config": params.get("config")}) == want):
+            return store.path(KIND, key)
+    return None
+
+
+def trained_on_dataset_key(manifest: dict[str, Any]) -> str | None:
+    """The store key of the dataset a skill model was trained on, read from its manifest's ``dataset_path``
+    (``<store>/dataset/<key>/data.hdf5``); None when that dataset was not a store artifact."""
+    path = Path(str(manifest.get("dataset_path") or ""))
+    return path.parent.name if path.parent.parent.name == "dataset" else None
+
+
 def build_skill_model(dataset_path: str | os.PathLike, config: SkillConfig, *, model: str = "reskill",
                       store=None, progress: bool = True) -> tuple[Path, bool]:
     """The skill-model artifact for (dataset content, config): ``(directory, trained_now)``."""

@@ -132,6 +132,26 @@ def artifact_levels(trials: list[Trial]) -> tuple[list[list[ArtifactSpec]], dict
     return levels, users
 
 
+def needed_artifacts(trials: list[Trial], store) -> set[str]:
+    """Identities of the artifacts that must be built for ``trials``: each missing one a trial uses, and what
+    building it needs that is missing too. A complete artifact's dependencies are not needed (a shipped
+    skill model needs no dataset), nor is a record-only entry that nothing to be built depends on."""
+    needed: set[str] = set()
+
+    def need(spec: ArtifactSpec) -> None:
+        if spec.identity() in needed or spec.exists(store):
+            return
+        needed.add(spec.identity())
+        for dep in spec.deps.values():
+            need(dep)
+
+    for t in trials:
+        for spec in trial_artifacts(t).values():
+            if not spec.record_only:
+                need(spec)
+    return needed
+
+
 def describe(spec: SweepSpec, out_dir: Path, store) -> str:
     """The dry-run listing: every trial with its state, every artifact with whether it exists."""
     trials = expand(spec)
@@ -154,11 +174,13 @@ def describe(spec: SweepSpec, out_dir: Path, store) -> str:
     shipped = sorted((out_dir / "artifacts").glob(f"*{ARCHIVE_SUFFIX}"))
     if shipped:
         lines.append(f"  ({len(shipped)} shipped in {out_dir / 'artifacts'}: imported before anything is built)")
+    needed = needed_artifacts(trials, store)
     for level in levels:
         for a in level:
             mark = "exists" if a.exists(store) else "missing"
-            source = _source(a)
-            lines.append(f"  [{mark:<7}] {a.kind:<12} {source:<22} needed by {len(users[a.identity()])} trials")
+            why = "" if mark == "exists" or a.identity() in needed else " (not built: what needs it exists)"
+            lines.append(f"  [{mark:<7}] {a.kind:<12} {_source(a):<22} needed by {len(users[a.identity()])} "
+                         f"trials{why}")
     return "\n".join(lines)
 
 
@@ -300,10 +322,11 @@ def _build_artifacts(ray, trials, store, cache: Path, result: SweepResult, log) 
     """Build the missing artifacts level by level, independent ones in parallel. Returns the run paths of
     trials whose artifacts failed, with the error."""
     levels, users = artifact_levels(trials)
+    needed = needed_artifacts(trials, store)
     remote = ray.remote(max_retries=0)(_build_artifact)
     failed: dict[str, str] = {}
     for level in levels:
-        missing = [a for a in level if not a.exists(store)]
+        missing = [a for a in level if a.identity() in needed]
         if not missing:
             continue
         log(f"building {len(missing)} artifact(s): " + ", ".join(f"{a.kind}({_source(a)})" for a in missing))
