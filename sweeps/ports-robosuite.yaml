@@ -1,9 +1,11 @@
 # The robosuite port's first results: skills from scripted pick-and-place demonstrations on the Panda (OSC
 # position control, 20 Hz), transferred to the low-friction pick-and-place and to the pick-and-place with a
-# fixed box across the cube-goal line. 100-step episodes, 10-step skills. robosuite steps at ~100 env
-# steps/s on one core here, so the budget is small: about an hour on a 2-core machine from a fresh cache (a
-# 1,000-episode dataset, a 10-epoch skill model, 12 trained trials of 20k env steps, the scripted rows).
-# Enough to show whether the port runs end to end and the skills act sensibly, not to rank methods.
+# fixed box across the cube-goal line. 100-step episodes, 10-step skills. robosuite is slow here, so the
+# budget is small: 12 trained trials of 20k env steps and the scripted rows. The 1,000-episode dataset took
+# ~70 min of one core (about 24 env steps/s with the demonstrator and the OSC controller) and the 10-epoch
+# skill model 7 min; the model is shipped in results/ports-robosuite/artifacts/, so a fresh machine starts
+# at the trials. Enough to show whether the port runs end to end and the skills act sensibly, not to rank
+# methods.
 name: ports-robosuite
 description: robosuite slippery and obstacle pick-and-place; ReSkill, no-residual, SAC+HER, scripted; 2 seeds x 20k env steps
 tasks: [robosuite-slippery-pick-place, robosuite-obstacle-pick-place]
