@@ -132,8 +132,10 @@ def find_skill_model(store, dataset_file: Path | None, dataset_key: str | None, 
 def trained_on_dataset_key(manifest: dict[str, Any]) -> str | None:
     """The store key of the dataset a skill model was trained on, read from its manifest's ``dataset_path``
     (``<store>/dataset/<key>/data.hdf5``); None when that dataset was not a store artifact."""
+    from reskill_bench.data.collect import DATASET_KIND
+
     path = Path(str(manifest.get("dataset_path") or ""))
-    return path.parent.name if path.parent.parent.name == "dataset" else None
+    return path.parent.name if path.parent.parent.name == DATASET_KIND else None
 
 
 def build_skill_model(dataset_path: str | os.PathLike, config: SkillConfig, *, model: str = "reskill",

@@ -137,11 +137,16 @@ def needed_artifacts(trials: list[Trial], store) -> set[str]:
     building it needs that is missing too. A complete artifact's dependencies are not needed (a shipped
     skill model needs no dataset), nor is a record-only entry that nothing to be built depends on."""
     needed: set[str] = set()
+    seen: set[str] = set()  # trials share artifacts: ask the store once each (a probe may hash a dataset)
 
     def need(spec: ArtifactSpec) -> None:
-        if spec.identity() in needed or spec.exists(store):
+        ident = spec.identity()
+        if ident in seen:
             return
-        needed.add(spec.identity())
+        seen.add(ident)
+        if spec.exists(store):
+            return
+        needed.add(ident)
         for dep in spec.deps.values():
             need(dep)
 
