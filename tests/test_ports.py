@@ -126,6 +126,53 @@ def test_success_is_reported_when_the_object_is_at_the_goal():
     assert env.step(np.zeros(4))[-1]["is_success"]
 
 
+@pytest.mark.parametrize("name", MW + RS)
+def test_goal_relabelling_api_is_vectorised_and_agrees_with_the_step(name):
+    """HER and HAC relabel through ``compute_reward``/``goal_reached`` on goals alone: every port task must
+    offer both, vectorised over leading axes, and score the env's own goals as its step does."""
+    env = get_task(name).make()
+    obs, _ = env.reset(seed=1)
+    u = env.unwrapped
+    ach = np.stack([obs["achieved_goal"], obs["desired_goal"], obs["achieved_goal"]])
+    des = np.stack([obs["desired_goal"], obs["desired_goal"], obs["achieved_goal"] + [0.0, 0.0, 0.3]])
+    r = u.compute_reward(ach, des, [{}] * 3)
+    assert r.shape == (3,) and r.dtype == np.float64
+    np.testing.assert_array_equal(r, u.goal_reached(ach, des).astype(np.float64))
+    assert r[1] == 1.0 and r[2] == 0.0  # a goal is met by itself, not by a point 30 cm above
+    for _ in range(3):
+        obs, reward, *_ , info = env.step(np.zeros(4))
+        assert u.compute_reward(obs["achieved_goal"], obs["desired_goal"], info) == reward
+
+
+@pytest.mark.parametrize("name", ["robosuite-pick-place", "robosuite-slippery-pick-place",
+                                  "robosuite-obstacle-pick-place"])
+def test_robosuite_placement_reward_from_goals_matches_robosuite_at_the_goal(name):
+    env = get_task(name).make()
+    obs, _ = env.reset(seed=2)
+    env.unwrapped.set_object_pose("object0", obs["desired_goal"])
+    obs, reward, *_, info = env.step(np.zeros(4))
+    assert info["is_success"] and reward == 1.0
+    assert env.unwrapped.compute_reward(obs["achieved_goal"], obs["desired_goal"], info) == 1.0
+
+
+@pytest.mark.parametrize("method", ["sac-her", "hac"])
+@pytest.mark.parametrize("task", ["metaworld-slippery-push", "robosuite-slippery-pick-place"])
+def test_goal_relabelling_methods_learn_on_the_ports(method, task):
+    """Past their first updates (where relabelling starts), with tiny settings: a port's first sweep once
+    failed here because its env had no ``compute_reward``."""
+    from reskill_bench.methods import get_method
+
+    spec, m = get_task(task), get_method(method)
+    tiny = {"sac-her": {"learning_starts": spec.horizon + 10, "batch_size": 16, "buffer_size": 1000,
+                        "net_arch": [16, 16]},
+            "hac": {"batch_size": 16, "updates_per_episode": 1, "buffer_size": 2000}}[method]
+    config = m.make_config(tiny, task=task)
+    agent = m.build_agent(spec, config, 0, {}, spec.make)
+    agent.learn(2 * spec.horizon + 50)
+    assert agent.env_steps >= 2 * spec.horizon + 50
+    assert all(np.isfinite(v) for v in agent.metrics().values() if isinstance(v, float))
+
+
 # --------------------------------------------------------------------------------------------------
 # The shifts are real
 # --------------------------------------------------------------------------------------------------

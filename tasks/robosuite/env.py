@@ -40,6 +40,11 @@ SKILL_HORIZON = 10
 CONTROL_FREQ = 20
 OBS_DIM = 15
 SKILL_STATE_DIM = 18
+#: the placement tolerance of ``LiftPlace._check_success`` (and of relabelled goals in every task but Lift)
+PLACE_XY_TOL = 0.03
+PLACE_Z_TOL = 0.01
+#: Lift's goal is shown 6 cm above the cube's start; robosuite's test is met ~2 cm over it (4 cm below)
+LIFT_GOAL_SLACK = 0.04
 #: factor on the sliding friction of the cube and the table in the slippery task (Fetch: 1.0 -> 0.25)
 SLIPPERY_FRICTION_SCALE = 0.25
 #: the obstacle task's fixed box, half-sizes (m): 1 cm along the cube-goal line (2 cm thick), 7 cm across it
@@ -102,7 +107,8 @@ def _robosuite_class(name: str) -> type:
 
             def _check_success(self):
                 cube = self.sim.data.body_xpos[self.cube_body_id]
-                return bool(np.linalg.norm(cube[:2] - self.goal[:2]) < 0.03 and abs(cube[2] - self.goal[2]) < 0.01)
+                return bool(np.linalg.norm(cube[:2] - self.goal[:2]) < PLACE_XY_TOL
+                            and abs(cube[2] - self.goal[2]) < PLACE_Z_TOL)
 
         _CLASSES[name] = LiftPlace
     elif name == "LiftPlaceObstacle":
@@ -248,6 +254,16 @@ class RobosuiteTaskEnv(gym.Env):
         self.rs.close()
 
     # ----------------------------------------------------------------------------------------------
+    def goal_reached(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
+        """The success test from goals alone, vectorised over leading axes, for goal relabelling (HER,
+        HAC). The step itself reports robosuite's own ``_check_success``; for the placement tasks the two
+        agree exactly (the cube within :data:`PLACE_XY_TOL` in xy and :data:`PLACE_Z_TOL` in z of the goal)."""
+        d = np.asarray(achieved_goal, np.float64) - np.asarray(desired_goal, np.float64)
+        return (np.linalg.norm(d[..., :2], axis=-1) < PLACE_XY_TOL) & (np.abs(d[..., 2]) < PLACE_Z_TOL)
+
+    def compute_reward(self, achieved_goal, desired_goal, info):
+        return self.goal_reached(achieved_goal, desired_goal).astype(np.float64)
+
     def skill_state(self, obs: dict) -> np.ndarray:
         """The first 15 numbers (eef, cube, relative, fingers, quaternion) ++ desired goal (18)."""
         return np.concatenate([obs["observation"][:OBS_DIM], obs["desired_goal"]])
@@ -274,6 +290,13 @@ class RobosuiteLiftEnv(RobosuiteTaskEnv):
     def reset(self, *, seed=None, options=None):
         self._goal = None
         return super().reset(seed=seed, options=options)
+
+    def goal_reached(self, achieved_goal, desired_goal):
+        """The cube above the shown goal's height less :data:`LIFT_GOAL_SLACK`, i.e. lifted 2 cm over its
+        start: robosuite's own test (the cube's centre more than 4 cm above the table top, ~2 cm over a
+        resting 2.0-2.2 cm half-side cube's) restated from goals alone, since a relabelled goal has no table."""
+        d = np.asarray(achieved_goal, np.float64)[..., 2] - np.asarray(desired_goal, np.float64)[..., 2]
+        return d > -LIFT_GOAL_SLACK
 
     def goal(self):
         if self._goal is None:
@@ -319,7 +342,10 @@ class RobosuiteObstaclePickPlaceEnv(RobosuitePickPlaceEnv):
 
 
 class RobosuiteStackEnv(RobosuiteTaskEnv):
-    """``Stack``: put cube A (4 cm) on cube B (5 cm): the placement height is B's top, not the table."""
+    """``Stack``: put cube A (4 cm) on cube B (5 cm): the placement height is B's top, not the table.
+
+    The step reports robosuite's contact test; relabelled goals use the placement test at that height.
+    """
 
     rs_env = "Stack"
     cube = "cubeA"
