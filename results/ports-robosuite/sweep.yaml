@@ -7,7 +7,10 @@ tasks:
 methods:
   reskill:
     method: null
-    set: {}
+    set:
+      warmup_steps: 4000
+      gate_C: 6000.0
+      gate_k: 0.0005
   reskill-no-residual:
     method: null
     set: {}
