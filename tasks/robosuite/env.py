@@ -43,7 +43,7 @@ SKILL_STATE_DIM = 18
 #: the placement tolerance of ``LiftPlace._check_success`` (and of relabelled goals in every task but Lift)
 PLACE_XY_TOL = 0.03
 PLACE_Z_TOL = 0.01
-#: Lift's goal is shown 6 cm above the cube's start; robosuite's test is met ~2 cm over it (4 cm below)
+#: Lift's goal is shown 6 cm above the cube's start; robosuite's test is met ~2 cm over the start, 4 cm below it
 LIFT_GOAL_SLACK = 0.04
 #: factor on the sliding friction of the cube and the table in the slippery task (Fetch: 1.0 -> 0.25)
 SLIPPERY_FRICTION_SCALE = 0.25
@@ -68,6 +68,13 @@ def osc_position_config() -> dict:
     arm["gripper"] = cfg["body_parts"]["right"].get("gripper", {"type": "GRIP"})
     cfg["body_parts"] = {"right": arm}
     return cfg
+
+
+def placed(achieved_goal, desired_goal) -> np.ndarray:
+    """The placement test, vectorised over leading axes: within :data:`PLACE_XY_TOL` in xy and
+    :data:`PLACE_Z_TOL` in z of the goal (``LiftPlace``'s success, and relabelled goals')."""
+    d = np.asarray(achieved_goal, np.float64) - np.asarray(desired_goal, np.float64)
+    return (np.linalg.norm(d[..., :2], axis=-1) < PLACE_XY_TOL) & (np.abs(d[..., 2]) < PLACE_Z_TOL)
 
 
 _CLASSES: dict[str, type] = {}
@@ -106,9 +113,7 @@ def _robosuite_class(name: str) -> type:
                 self.goal = np.r_[xy, self.table_offset[2] + float(self.cube.size[2])]
 
             def _check_success(self):
-                cube = self.sim.data.body_xpos[self.cube_body_id]
-                return bool(np.linalg.norm(cube[:2] - self.goal[:2]) < PLACE_XY_TOL
-                            and abs(cube[2] - self.goal[2]) < PLACE_Z_TOL)
+                return bool(placed(self.sim.data.body_xpos[self.cube_body_id], self.goal))
 
         _CLASSES[name] = LiftPlace
     elif name == "LiftPlaceObstacle":
@@ -257,9 +262,8 @@ class RobosuiteTaskEnv(gym.Env):
     def goal_reached(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
         """The success test from goals alone, vectorised over leading axes, for goal relabelling (HER,
         HAC). The step itself reports robosuite's own ``_check_success``; for the placement tasks the two
-        agree exactly (the cube within :data:`PLACE_XY_TOL` in xy and :data:`PLACE_Z_TOL` in z of the goal)."""
-        d = np.asarray(achieved_goal, np.float64) - np.asarray(desired_goal, np.float64)
-        return (np.linalg.norm(d[..., :2], axis=-1) < PLACE_XY_TOL) & (np.abs(d[..., 2]) < PLACE_Z_TOL)
+        agree exactly: both are :func:`placed`."""
+        return placed(achieved_goal, desired_goal)
 
     def compute_reward(self, achieved_goal, desired_goal, info):
         return self.goal_reached(achieved_goal, desired_goal).astype(np.float64)
