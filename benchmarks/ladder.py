@@ -18,7 +18,9 @@ measured. The rungs:
 Then one rung per baseline, on a task where the method is known to work, so a row that loses in a table
 says something about the method and not about a broken implementation:
 
-5. ``sac-her`` on ``fetch-push-stock``: >= 80 % final success within 1M env steps (``sweeps/ladder-sac.yaml``);
+5. ``sac-her`` on ``fetch-push-stock``: >= 80 % final success within 1M env steps (``sweeps/ladder-sac.yaml``),
+   and, since a 1M trial costs 10-12 core-hours on a CPU, its figure on ``fetch-reach-stock`` within 20k
+   against >= 90 % of its own (``sweeps/ladder-sac-reach.yaml``): a broken SAC + HER fails that too;
 6. ``ppo`` on ``fetch-reach-stock`` (FetchReach-v4): >= 90 % within 200k (``sweeps/ladder-reach.yaml``), and its
    figure on the dense-reward twin ``fetch-reach-dense-stock`` (``sweeps/ladder-reach-dense.yaml``);
 7. ``hac`` on ``fetch-reach-stock``: >= 90 % within 100k, and its figure on ``fetch-push-control``
@@ -56,7 +58,7 @@ SWEEPS = {2: "ladder-control", 3: "ladder-slippery", 4: "ladder-meaningful", 5: 
           7: "ladder-hac", 8: "ladder-baselines", 9: "ladder-baselines", 10: "ladder-bc", 11: "ladder-bc",
           12: "ladder-scripted"}
 #: sweeps a rung reads besides its own (a second figure, no target of its own)
-EXTRA_SWEEPS = {6: "ladder-reach-dense"}
+EXTRA_SWEEPS = {5: "ladder-sac-reach", 6: "ladder-reach-dense"}
 FIDELITY_TARGET = 0.85
 
 
@@ -209,25 +211,38 @@ def rung_final(k: int, method: str, task: str, target: float, steps: int, why: s
     return rung
 
 
+def _second_figure(sweep: str, method: str, task: str, steps: int, target: float | None = None) -> dict[str, Any]:
+    """A rung's figure besides its own: final-success IQM of ``method`` on ``task`` at ``steps`` from ``sweep``;
+    with a ``target``, whether it passed it (which leaves the rung's own verdict as it is)."""
+    _, runs = _runs(sweep)
+    vals = _success_at(runs, method, task, steps)
+    m, ci = _iqm_ci(vals)
+    figure = {"task": task, "measured": m, "ci": ci, "per_seed": vals.tolist(), "env_steps": steps,
+              "target": target, "sweep": f"sweeps/{sweep}.yaml"}
+    if target is not None:
+        figure["passed"] = bool(len(vals) >= 2 and m >= target)
+        if not len(vals):
+            figure["partial"] = _partial(sweep, runs, method, task)
+    return figure
+
+
+def rung_sac() -> dict[str, Any]:
+    rung = rung_final(5, "sac-her", "fetch-push-stock", 0.8, 1_000_000,
+                      "published SB3 + HER results solve FetchPush in about 1M env steps")
+    rung["reach_task"] = _second_figure(EXTRA_SWEEPS[5], "sac-her", "fetch-reach-stock", 20_000, target=0.9)
+    return rung
+
+
 def rung_ppo() -> dict[str, Any]:
     rung = rung_final(6, "ppo", "fetch-reach-stock", 0.9, 200_000, "FetchReach is solved by flat PPO in published runs")
-    _, runs = _runs(EXTRA_SWEEPS[6])
-    vals = _success_at(runs, "ppo", "fetch-reach-dense-stock", 100_000)
-    m, ci = _iqm_ci(vals)
-    rung["dense_reward_task"] = {"task": "fetch-reach-dense-stock", "measured": m, "ci": ci,
-                                 "per_seed": vals.tolist(), "env_steps": 100_000, "target": None,
-                                 "sweep": f"sweeps/{EXTRA_SWEEPS[6]}.yaml"}
+    rung["dense_reward_task"] = _second_figure(EXTRA_SWEEPS[6], "ppo", "fetch-reach-dense-stock", 100_000)
     return rung
 
 
 def rung_hac() -> dict[str, Any]:
     rung = rung_final(7, "hac", "fetch-reach-stock", 0.9, 100_000,
                       "FetchReach is HAC's easiest Fetch task: subgoals are gripper positions")
-    _, runs = _runs(SWEEPS[7])
-    vals = _success_at(runs, "hac", "fetch-push-control", 100_000)
-    m, ci = _iqm_ci(vals)
-    rung["control_task"] = {"task": "fetch-push-control", "measured": m, "ci": ci, "per_seed": vals.tolist(),
-                            "env_steps": 100_000, "target": None}
+    rung["control_task"] = _second_figure(SWEEPS[7], "hac", "fetch-push-control", 100_000)
     return rung
 
 
@@ -291,8 +306,7 @@ def rung_scripted() -> dict[str, Any]:
 
 def baseline_rungs() -> list[dict[str, Any]]:
     return [
-        rung_final(5, "sac-her", "fetch-push-stock", 0.8, 1_000_000,
-                   "published SB3 + HER results solve FetchPush in about 1M env steps"),
+        rung_sac(),
         rung_ppo(),
         rung_hac(),
         rung_final(8, "spirl", "fetch-push-control", 0.5, 300_000,
@@ -350,6 +364,11 @@ def main(argv: list[str] | None = None) -> int:
             "not measured" if measured is None or (isinstance(measured, float) and np.isnan(measured))
             else f"{measured:.3f}")
         print(f"rung {r['rung']} {'PASS' if r['passed'] else 'miss'}: {r['name']}: {text} (target {r['target']})")
+        for key, fig in r.items():  # a second figure with a target of its own
+            if isinstance(fig, dict) and "passed" in fig:
+                value = "not measured" if np.isnan(fig["measured"]) else f"{fig['measured']:.3f}"
+                print(f"  {key} {'PASS' if fig['passed'] else 'miss'}: {r['method']} on {fig['task']} within "
+                      f"{fig['env_steps']:,} env steps: {value} (target {fig['target']})")
     print(f"wrote {out}")
     return 0
 

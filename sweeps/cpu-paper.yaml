@@ -14,9 +14,13 @@
 # ~3 min a trial, spirl ~4.5 min, parrot ~45 min (30-48 env steps/s, not the ~100-150 of a free core). At
 # that rate the SAC-based methods alone take ~20 core-hours, so the sweep runs over its 16-hour plan.
 #
-# Commits: every trial runs at 97d3e41 (each trial's provenance.json records it) except bc-finetune's, which
-# run at 952dfa2: there BC trains its own 40 epochs instead of the profile's 8 (0.17 -> 0.48 on its
-# demonstration task, docs/methods.md); nothing else a bc-finetune trial runs changed between the two.
+# Later (two SAC-based trials sharing the two cores, Slippery Push): sac-her 22-26 env steps/s, ~70 min a
+# trial; parrot 23-25, ~75 min. SB3's SAC update (batch 256, 256x256 actor and critics) is ~20-30 ms of CPU.
+#
+# Commits: the first 56 trials ran at 97d3e41 (each trial's provenance.json records the commit of its last
+# segment); the rest run at 2183ada or later, except bc-finetune's, which run at or after 952dfa2: there BC
+# trains its own 40 epochs instead of the profile's 8 (0.17 -> 0.48 on its demonstration task,
+# docs/methods.md). Nothing a trial of this sweep computes changed between those commits otherwise.
 #
 # Resumable from committed results on a fresh clone: complete trials are skipped; the dataset is rebuilt
 # byte-identically from its key; the trained models are imported from results/cpu-paper/artifacts/.
