@@ -57,7 +57,7 @@ LADDER = ROOT / "results" / "ladder"
 SWEEPS = {2: "ladder-control", 3: "ladder-slippery", 4: "ladder-meaningful", 5: "ladder-sac", 6: "ladder-reach",
           7: "ladder-hac", 8: "ladder-baselines", 9: "ladder-baselines", 10: "ladder-bc", 11: "ladder-bc",
           12: "ladder-scripted"}
-#: sweeps a rung reads besides its own (a second figure, no target of its own)
+#: sweeps a rung reads besides its own, for a second figure (rung 5's has a target of its own, rung 6's none)
 EXTRA_SWEEPS = {5: "ladder-sac-reach", 6: "ladder-reach-dense"}
 FIDELITY_TARGET = 0.85
 
@@ -330,6 +330,10 @@ def _json_safe(x):
     return x
 
 
+def _figure_text(measured) -> str:
+    return "not measured" if measured is None or np.isnan(measured) else f"{measured:.3f}"
+
+
 def run_sweeps(rungs: list[int]) -> None:
     names = [n for k in rungs for n in (SWEEPS[k], EXTRA_SWEEPS.get(k)) if n]
     for name in dict.fromkeys(names):  # each sweep once, in rung order
@@ -360,15 +364,12 @@ def main(argv: list[str] | None = None) -> int:
     atomic_write_json(out, _json_safe({"command": "python benchmarks/ladder.py", "rungs": ladder}))
     for r in ladder:
         measured = r["measured"]
-        text = json.dumps(measured) if isinstance(measured, dict) else (
-            "not measured" if measured is None or (isinstance(measured, float) and np.isnan(measured))
-            else f"{measured:.3f}")
+        text = json.dumps(measured) if isinstance(measured, dict) else _figure_text(measured)
         print(f"rung {r['rung']} {'PASS' if r['passed'] else 'miss'}: {r['name']}: {text} (target {r['target']})")
         for key, fig in r.items():  # a second figure with a target of its own
             if isinstance(fig, dict) and "passed" in fig:
-                value = "not measured" if np.isnan(fig["measured"]) else f"{fig['measured']:.3f}"
                 print(f"  {key} {'PASS' if fig['passed'] else 'miss'}: {r['method']} on {fig['task']} within "
-                      f"{fig['env_steps']:,} env steps: {value} (target {fig['target']})")
+                      f"{fig['env_steps']:,} env steps: {_figure_text(fig['measured'])} (target {fig['target']})")
     print(f"wrote {out}")
     return 0
 
