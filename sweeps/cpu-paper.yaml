@@ -14,8 +14,9 @@
 # ~3 min a trial, spirl ~4.5 min, parrot ~45 min (30-48 env steps/s, not the ~100-150 of a free core). At
 # that rate the SAC-based methods alone take ~20 core-hours, so the sweep runs over its 16-hour plan.
 #
-# Later (two SAC-based trials sharing the two cores, Slippery Push): sac-her 22-26 env steps/s, ~70 min a
-# trial; parrot 23-25, ~75 min. SB3's SAC update (batch 256, 256x256 actor and critics) is ~20-30 ms of CPU.
+# Later (two trials sharing the two cores; Slippery Push, wall time at 100k from each run's metrics.csv):
+# parrot 40-45 min (seed 2 161 min, 90 of them between 30k and 40k), sac-her 67-94, bc-finetune 57-62,
+# hac 50-54. SB3's SAC update (batch 256, 256x256 actor and critics) is ~20-30 ms of CPU.
 #
 # Commits: the first 56 trials ran at 97d3e41 (each trial's provenance.json records the commit of its last
 # segment); the rest run at 2183ada or later, except bc-finetune's, which run at or after 952dfa2: there BC
