@@ -1,12 +1,12 @@
 """Why ``bc-finetune`` (rl=sac) loses its clone in its first SAC updates, arm by arm.
 
-    python benchmarks/bc_finetune_collapse.py [--task fetch-table-cleanup] [--arms defaults,alpha0,warmup,alpha-off]
+    python benchmarks/bc_finetune_collapse.py [--task fetch-table-cleanup] [--arms defaults,alpha0,alpha-off,warmup]
         [--steps 15000] [--json out.json]
 
-In ``results/cpu-paper`` the fine-tuned actor starts from the clone (Table Cleanup 0.80, Slippery Push 0.45
-at env step 0) and reads 0.00 at 10k on every seed. Its first ``learning_starts`` (5,000) env steps make no
-update (their actions are the clone's, with exploration noise), so the loss happens in the SAC updates
-after them. The arms separate the suspects, each from the same seed:
+In ``results/cpu-paper`` the fine-tuned actor starts from the clone (at env step 0, Table Cleanup 0.80 and
+Slippery Push 0.45 on the machine that ran it) and reads 0.00 at 10k on every seed. Its first
+``learning_starts`` (5,000) env steps make no update (their actions are the clone's, with exploration noise),
+so the loss happens in the SAC updates after them. The arms separate the suspects, each from the same seed:
 
 - ``defaults``: the method as the sweep runs it (SB3's ``ent_coef="auto"``, alpha starting at 1.0);
 - ``alpha0``: alpha starting at ``--alpha0`` (default 0.01), still tuned automatically;
@@ -38,7 +38,7 @@ def main() -> None:
     p.add_argument("--alpha0", type=float, default=0.01, help="initial entropy weight of the second arm")
     p.add_argument("--warmup-updates", type=int, default=5000,
                    help="critic-only updates of the third arm before the actor may move")
-    p.add_argument("--arms", default="defaults,alpha0,warmup", help="which arms to run, comma-separated")
+    p.add_argument("--arms", default="defaults,alpha0,alpha-off,warmup", help="which arms to run, comma-separated")
     p.add_argument("--eval-episodes", type=int, default=20, help="the cpu-paper sweep's 20")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default=None, help="also write the figures to this file")
@@ -76,7 +76,6 @@ def main() -> None:
         with torch.no_grad():
             return agent.model.actor(torch.from_numpy(states), deterministic=True).numpy()
 
-    results: dict[str, list[dict]] = {}
     def freeze_actor(model, updates: int) -> None:
         """No actor step for the model's first `updates` SAC updates (the critic, and alpha, still learn)."""
         opt, step = model.actor.optimizer, model.actor.optimizer.step
@@ -88,6 +87,7 @@ def main() -> None:
 
         opt.step = gated
 
+    results: dict[str, list[dict]] = {}
     labels = {"defaults": "defaults (alpha from 1.0)", "alpha0": f"alpha from {args.alpha0:g}",
               "warmup": f"actor still {args.warmup_updates} updates", "alpha-off": "alpha 0 (no entropy term)"}
     for name in args.arms.split(","):
