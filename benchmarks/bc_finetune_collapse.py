@@ -28,6 +28,8 @@ import math
 import os
 import time
 
+ARMS = ("defaults", "alpha0", "alpha-off", "warmup")
+
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -38,11 +40,14 @@ def main() -> None:
     p.add_argument("--alpha0", type=float, default=0.01, help="initial entropy weight of the second arm")
     p.add_argument("--warmup-updates", type=int, default=5000,
                    help="critic-only updates of the third arm before the actor may move")
-    p.add_argument("--arms", default="defaults,alpha0,alpha-off,warmup", help="which arms to run, comma-separated")
+    p.add_argument("--arms", default=",".join(ARMS), help="which arms to run, comma-separated")
     p.add_argument("--eval-episodes", type=int, default=20, help="the cpu-paper sweep's 20")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default=None, help="also write the figures to this file")
     args = p.parse_args()
+    arms = args.arms.split(",")
+    if unknown := sorted(set(arms) - set(ARMS)):
+        p.error(f"unknown arm(s) {', '.join(unknown)}; the arms are {', '.join(ARMS)}")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
     import numpy as np
@@ -90,7 +95,7 @@ def main() -> None:
     results: dict[str, list[dict]] = {}
     labels = {"defaults": "defaults (alpha from 1.0)", "alpha0": f"alpha from {args.alpha0:g}",
               "warmup": f"actor still {args.warmup_updates} updates", "alpha-off": "alpha 0 (no entropy term)"}
-    for name in args.arms.split(","):
+    for name in arms:
         arm = labels[name]
         seed_everything(args.seed)
         agent = method.build_agent(task, config, args.seed, arts, task.make)
@@ -100,21 +105,22 @@ def main() -> None:
         if name == "alpha-off":  # SB3 reads a fixed ent_coef_tensor when there is no alpha optimizer
             agent.model.ent_coef_optimizer = None
             agent.model.ent_coef_tensor = torch.tensor(0.0)
-            with torch.no_grad():
-                agent.model.log_ent_coef.fill_(-math.inf)
         if name == "warmup":
             freeze_actor(agent.model, args.warmup_updates)
         states = rollout_states(agent, min(args.eval_episodes, 10))
         clone = actor_actions(agent, states)
+        eval_env = task.make()  # one per arm, as the runner keeps one: evaluate() reseeds every episode
         rows, done, t0 = [], 0, time.perf_counter()
         for mark in [0, *marks]:
             if mark > done:
                 agent.learn(mark - done)
                 done = mark
-            r = evaluate(agent, task.make(), args.eval_episodes)
+            r = evaluate(agent, eval_env, args.eval_episodes)
             sq = (actor_actions(agent, states) - clone) ** 2
             drift, per_dim = float(np.sqrt(sq.mean())), [round(float(v), 3) for v in np.sqrt(sq.mean(axis=0))]
-            alpha = float(torch.exp(agent.model.log_ent_coef).item())
+            model = agent.model  # the alpha SB3's update uses: the tuned one, or the fixed tensor without an optimizer
+            alpha = float(torch.exp(model.log_ent_coef).item() if model.ent_coef_optimizer is not None
+                          else model.ent_coef_tensor)
             with torch.no_grad():
                 _, log_std = agent.model.actor.get_action_dist_params(torch.from_numpy(states))[:2]
             std = float(log_std.exp().mean())
