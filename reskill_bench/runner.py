@@ -7,7 +7,7 @@ env with fixed evaluation seeds and deterministic actions. It writes this run di
     config.json      resolved trial config and its content hash
     metrics.csv      one row per evaluation (env_steps, wall_s, success_rate, return_mean, ...)
     summary.json     status (complete/failed), final figures
-    provenance.json  git commit and dirty flag, package versions, host, start and end times
+    provenance.json  git commit and dirty flag, package versions, host, CPU model, start and end times
     tb/              TensorBoard logs
 
 A checkpoint (agent state, step count, the metrics rows so far) is written atomically after evaluations into
@@ -157,6 +157,21 @@ def evaluate(agent, env, episodes: int, seed_base: int = EVAL_SEED_BASE) -> dict
             "episode_length": float(np.mean(lengths)), "eval_episodes": episodes}
 
 
+def cpu_model() -> str:
+    """The CPU's model name, or ``platform.processor()`` where /proc/cpuinfo is missing (not Linux).
+
+    Recorded because a policy network's evaluation can differ by last-bit float differences between CPUs,
+    which a closed loop on contact-rich physics can turn into a different success count (docs/methods.md).
+    """
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
+
+
 def provenance() -> dict[str, Any]:
     """Where and with what a run was produced."""
     src = Path(__file__).resolve().parent.parent
@@ -179,7 +194,8 @@ def provenance() -> dict[str, Any]:
         except metadata.PackageNotFoundError:
             pass
     return {"git_commit": commit, "git_dirty": dirty, "versions": versions, "python": sys.version.split()[0],
-            "host": socket.gethostname(), "platform": platform.platform(), "torch_threads": torch.get_num_threads()}
+            "host": socket.gethostname(), "platform": platform.platform(), "cpu": cpu_model(),
+            "torch_threads": torch.get_num_threads()}
 
 
 def _now() -> str:

@@ -39,6 +39,7 @@ def test_run_writes_the_run_directory(tmp_path):
     assert all(0.0 <= float(x["success_rate"]) <= 1.0 for x in r) and r[-1]["steps_per_s"]
     prov = json.loads((out / "provenance.json").read_text())
     assert "torch" in prov["versions"] and prov["started"] <= prov["ended"]
+    assert isinstance(prov["cpu"], str) and prov["host"]
     # invoked again: nothing runs, nothing changes
     before = (out / "metrics.csv").read_bytes()
     again = run_trial(trial(), out, progress=False)
