@@ -158,7 +158,7 @@ def evaluate(agent, env, episodes: int, seed_base: int = EVAL_SEED_BASE) -> dict
 
 
 def cpu_model() -> str:
-    """The CPU's model name, or ``platform.processor()`` where /proc/cpuinfo is missing (not Linux).
+    """The CPU's model name, or ``platform.processor()`` where /proc/cpuinfo has none (not Linux, some ARM).
 
     Recorded because a policy network's evaluation can differ by last-bit float differences between CPUs,
     which a closed loop on contact-rich physics can turn into a different success count (docs/methods.md).
