@@ -18,10 +18,13 @@
 # parrot 40-45 min (seed 2 161 min, 90 of them between 30k and 40k), sac-her 67-94, bc-finetune 57-62,
 # hac 50-54. SB3's SAC update (batch 256, 256x256 actor and critics) is ~20-30 ms of CPU.
 #
+# In all (90 trials, each run's wall_s at 100k): 35.7 core-hours, over twice the plan; parrot, sac-her
+# and bc-finetune 26.6 of them, hac 6.3, the other six methods 2.8.
+#
 # Commits: the first 56 trials ran at 97d3e41 (each trial's provenance.json records the commit of its last
-# segment); the rest run at 2183ada or later, except bc-finetune's, which run at or after 952dfa2: there BC
-# trains its own 40 epochs instead of the profile's 8 (0.17 -> 0.48 on its demonstration task,
-# docs/methods.md). Nothing a trial of this sweep computes changed between those commits otherwise.
+# segment), the other 34 at 2183ada. A rerun of bc-finetune must be at or after 952dfa2: there BC trains
+# its own 40 epochs instead of the profile's 8 (0.17 -> 0.48 on its demonstration task, docs/methods.md).
+# Nothing a trial of this sweep computes changed between those commits otherwise.
 #
 # Resumable from committed results on a fresh clone: complete trials are skipped; the dataset is rebuilt
 # byte-identically from its key; the trained models are imported from results/cpu-paper/artifacts/.
