@@ -44,9 +44,33 @@ def test_steps_to_threshold_and_censoring():
     assert stats.censored_median(np.array([100, 300, INF, INF])) == INF  # middle pair (300, inf)
     assert stats.censored_median(np.array([100, 300, 500, INF])) == 400
     assert stats.reached(np.array([100, INF, 3, INF])) == (2, 4)
-    assert stats.safe_ratio(250, 500) == 0.5
-    assert stats.safe_ratio(INF, 500) == INF and stats.safe_ratio(500, INF) == 0.0
-    assert math.isnan(stats.safe_ratio(INF, INF))
+
+
+def test_ratio_bounds_replace_a_censored_side_by_its_limit():
+    """A censored median is only known to exceed the steps it was evaluated to: the ratio is then a bound,
+    never the 0 (or inf) that dividing by inf gives."""
+    assert stats.ratio_bounds(250, 500, 1000, 1000) == (0.5, 0.5)
+    assert stats.ratio_bounds(200, INF, 1000, 1000) == (0.0, 0.2)  # reference censored: below 200/1000
+    assert stats.ratio_bounds(INF, 500, 1000, 1000) == (2.0, INF)  # method censored: above 1000/500
+    assert stats.ratio_bounds(0, INF, 1000, 1000) == (0.0, 0.0)  # at the level from the first evaluation
+    assert all(math.isnan(v) for v in stats.ratio_bounds(INF, INF, 1000, 1000))
+    assert all(math.isnan(v) for v in stats.ratio_bounds(0, 0, 1000, 1000))
+    lo, hi = stats.ratio_bounds(np.array([100.0, INF, 300]), np.array([INF, 400, 600]), 800, 1000)
+    np.testing.assert_allclose(lo, [0.0, 2.0, 0.5])
+    np.testing.assert_allclose(hi, [0.1, INF, 0.5])
+
+
+def test_steps_ratio_ci_states_a_bound_when_a_median_is_censored():
+    limits = dict(x_limit=1000.0, ref_limit=1000.0, reps=300)
+    faster = stats.steps_ratio_ci([np.array([200.0, 200, 200])], [np.array([INF, INF, 500])], **limits)
+    assert (faster.value, faster.bound) == (0.2, "<")  # 200 over more than 1000
+    assert faster.lo == 0.0 and faster.hi == pytest.approx(0.4)  # replicates with two runs at 500: 200/500
+    slower = stats.steps_ratio_ci([np.array([INF, INF, INF])], [np.array([500.0, 500, 500])], **limits)
+    assert (slower.value, slower.bound, slower.lo, slower.hi) == (2.0, ">", 2.0, INF)
+    neither = stats.steps_ratio_ci([np.array([INF])], [np.array([INF])], **limits)
+    assert math.isnan(neither.value) and neither.bound == ""
+    exact = stats.steps_ratio_ci([np.array([250.0, 250])], [np.array([500.0, 500])], **limits)
+    assert (exact.value, exact.lo, exact.hi, exact.bound) == (0.5, 0.5, 0.5, "")
 
 
 def test_aggregate_median_follows_rliable_over_tasks():
@@ -66,8 +90,10 @@ def test_aggregate_median_follows_rliable_over_tasks():
     assert stats.steps_summary_ci(one, reps=300) == stats.bootstrap_ci(one, stats.censored_median, reps=300)
     two = stats.steps_summary_ci([np.array([100.0, 200, 300]), np.array([1000.0])], reps=300)
     assert two.value == 600 and two.lo <= 600 <= two.hi
-    assert stats.median_steps_ratio([np.array([100.0, 200, 300]), np.array([1000.0])],
-                                    [np.array([600.0]), np.array([600.0, 600])]) == 1.0
+    over_tasks = stats.steps_ratio_ci([np.array([100.0, 200, 300]), np.array([1000.0])],
+                                      [np.array([600.0]), np.array([600.0, 600])], x_limit=1000, ref_limit=1000,
+                                      reps=100)
+    assert over_tasks.value == 1.0  # 600 over 600: the aggregate medians, not the pooled runs' medians
 
 
 def test_auc_known_curves():
@@ -108,8 +134,6 @@ def test_bootstrap_is_seeded_and_stratified():
     # censored steps: replicates contain inf; the interval uses order statistics, no NaN
     m = stats.steps_summary_ci([np.array([100.0, 200, 300, INF])], reps=500, seed=0)
     assert m.value == 250 and m.lo == 100 and m.hi == INF
-    r = stats.steps_ratio_ci([np.array([250.0, 250])], [np.array([500.0, 500])], reps=200)
-    assert (r.value, r.lo, r.hi) == (0.5, 0.5, 0.5)
     p = stats.probability_of_improvement_ci([np.array([3.0, 4])], [np.array([1.0, 2])], reps=200)
     assert (p.value, p.lo, p.hi) == (1.0, 1.0, 1.0)
 
@@ -232,7 +256,10 @@ def test_report_gives_the_known_table(reported):
     assert float(n["steps50_median"]) == 900 and (n["reached50"], n["runs50"]) == ("3", "4")  # one censored
     assert n["steps50_hi"] == "inf"
     assert n["steps80_median"] == "inf" and n["reached80"] == "0"  # censored, still counted
-    assert float(n["ratio50"]) == pytest.approx(1.8) and n["ratio80"] == "inf"
+    assert float(n["ratio50"]) == pytest.approx(1.8) and n["ratio50_bound"] == ""
+    # never reached 80 %: more than its last evaluation (its curves run to 1200) over spirl's 1000, a lower
+    # bound, not "inf"
+    assert float(n["ratio80"]) == 1.2 and n["ratio80_bound"] == ">" and n["ratio80_hi"] == "inf"
     assert float(n["auc_iqm"]) == pytest.approx(0.2375)  # aligned by linear interpolation onto 0..1000
     # the failed and the missing run are left out of the numbers of their task, and of the aggregate
     assert t[(b, "reskill")]["runs"] == "3" and t[(b, "spirl")]["runs"] == "3"
@@ -369,7 +396,8 @@ def test_claim_verdict_rules():
 
     E = stats.Estimate
     assert speedup_verdict(E(0.25, 0.2, 0.3)) == "supported"  # 4x, CI inside the paper's range
-    assert speedup_verdict(E(0.0, 0.0, 0.6)) == "supported"  # SPiRL censored: faster, 3x not excluded
+    assert speedup_verdict(E(0.2, 0.0, 0.6, "<")) == "supported"  # SPiRL censored: faster, 3x not excluded
+    assert speedup_verdict(E(2.0, 1.5, math.inf, ">")) == "not supported"  # ReSkill censored: slower
     assert speedup_verdict(E(0.5, 0.4, 0.6)) == "not supported"  # 2x: 3x excluded
     assert speedup_verdict(E(0.5, 0.2, 1.5)) == "inconclusive"  # may be slower, may be 5x
     assert speedup_verdict(E(math.nan, math.nan, math.nan)) == "not measurable"
@@ -400,6 +428,7 @@ def test_claims_from_runs_with_a_censored_reference_and_the_prior_ablation():
     rows = {(c.claim, c.task): c for c in claims(runs, methods, ["t"], grid, reps=200)}
     speed = rows[("ReSkill reaches 50 % success sooner than SPiRL", "t")]
     assert speed.verdict == "supported" and "did not reach it within 1000 env steps: speed-up > 4.0x" in speed.measured
+    assert "SPiRL's < 0.25 [0.00, 0.25]" in speed.measured  # 250 over more than 1000: a bound, not 0
     meaningful = rows[("early skills that move the object: flow prior vs isotropic Gaussian", "all")]
     assert meaningful.verdict == "supported" and meaningful.measured.startswith("0.61 [")
     prior = rows[("ReSkill does better than without its flow prior", "t")]

@@ -85,6 +85,13 @@ def per_task(by: dict[tuple[str, str], list[Run]], tasks: Sequence[str], label: 
     return [np.array([value(r) for r in by[(t, label)]], dtype=float) for t in tasks]
 
 
+def evaluated_to(by: dict[tuple[str, str], list[Run]], tasks: Sequence[str], label: str) -> float:
+    """The env steps up to which every complete run of a row on ``tasks`` was evaluated (the least last
+    evaluation): a run that never reached a level is only known to need more steps than this. NaN without runs."""
+    last = [float(r.steps[-1]) for t in tasks for r in by[(t, label)] if r.steps.size]
+    return min(last) if last else float("nan")
+
+
 def drop_nan(arrays: list[np.ndarray]) -> list[np.ndarray]:
     return [a[~np.isnan(a)] for a in arrays]
 
@@ -97,4 +104,4 @@ def status_counts(rep: Report) -> dict[str, int]:
 
 
 __all__ = ["ABLATION_NAMES", "ALL", "LEVELS", "Cell", "Report", "complete_by_cell", "default_reference", "drop_nan",
-           "is_reskill", "per_task", "status_counts"]
+           "evaluated_to", "is_reskill", "per_task", "status_counts"]

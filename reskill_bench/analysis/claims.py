@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from reskill_bench.analysis import stats
-from reskill_bench.analysis.cells import complete_by_cell, drop_nan, per_task
+from reskill_bench.analysis.cells import complete_by_cell, drop_nan, evaluated_to, per_task
 from reskill_bench.analysis.curves import Run, align
 
 #: the paper's figures
@@ -88,7 +88,7 @@ def _fmt(e: stats.Estimate | None, digits: int = 2) -> str:
     if e is None or math.isnan(e.value):
         return "n/a"
     f = (lambda v: "inf" if math.isinf(v) else f"{v:.{digits}f}")  # noqa: E731
-    return f"{f(e.value)} [{f(e.lo)}, {f(e.hi)}]"
+    return f"{e.bound + ' ' if e.bound else ''}{f(e.value)} [{f(e.lo)}, {f(e.hi)}]"
 
 
 def _label(methods: dict[str, str], base: str) -> str | None:
@@ -129,17 +129,20 @@ def claims(runs: Sequence[Run], methods: dict[str, str], tasks: Sequence[str], g
         ts = list(tasks) if task == "all" else [task]
         if spirl is not None:
             a, b = values(me, ts, steps), values(spirl, ts, steps)
-            ratio = stats.steps_ratio_ci(a, b, **kw)
+            limit = evaluated_to(by, ts, spirl)
+            ratio = stats.steps_ratio_ci(a, b, x_limit=evaluated_to(by, ts, me), ref_limit=limit, **kw)
             (ka, na), (kb, nb) = stats.reached(np.concatenate(a)), stats.reached(np.concatenate(b))
             if math.isnan(ratio.value):
                 speedup = "n/a"
+            elif ratio.bound == "<":  # SPiRL's median is censored: the budget bounds its steps from below
+                speedup = (f"SPiRL's median run did not reach it within {limit:.0f} env steps: speed-up "
+                           f"> {1 / ratio.value:.1f}x")
+            elif ratio.bound == ">":
+                speedup = f"ReSkill's median run did not reach it: speed-up < {1 / ratio.value:.2f}x"
             elif ratio.value > 0:
                 speedup = f"speed-up {1 / ratio.value:.2f}x"
-            elif stats.aggregate_median(a) == 0:
+            else:
                 speedup = "ReSkill at the level from its first evaluation"
-            else:  # SPiRL's median run never got there: the budget bounds its steps from below
-                speedup = (f"SPiRL's median run did not reach it within {grid[-1]:.0f} env steps: speed-up "
-                           f"> {grid[-1] / stats.aggregate_median(a):.1f}x")
             rows.append(Claim(
                 f"ReSkill reaches {pct(LEVEL)} success sooner than SPiRL", task,
                 f"{PAPER_SPEEDUP[0]:.0f}-{PAPER_SPEEDUP[1]:.0f}x fewer env steps",

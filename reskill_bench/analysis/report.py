@@ -17,7 +17,7 @@ import numpy as np
 from reskill_bench.analysis import stats
 from reskill_bench.analysis.claims import claims
 from reskill_bench.analysis.cells import (ALL, LEVELS, Cell, Report, complete_by_cell, default_reference, drop_nan,
-                                         per_task, status_counts)
+                                         evaluated_to, per_task, status_counts)
 from reskill_bench.analysis.curves import Run, align
 from reskill_bench.analysis.merge import load_merged
 from reskill_bench.analysis.outputs import check_out_dir, write_outputs
@@ -54,9 +54,11 @@ def compute(results_dirs: Path | Sequence[Path], reference: str | None = None, *
     for task in [*info.tasks, ALL]:
         tasks = info.tasks if task == ALL else [task]
         steps_ref = {lv: per_task(by, tasks, reference, steps_at(lv)) for lv in LEVELS}
+        ref_limit = evaluated_to(by, tasks, reference)
         for label in labels:
             if not any((t, label) in named for t in tasks):
                 continue
+            limits = dict(x_limit=evaluated_to(by, tasks, label), ref_limit=ref_limit)
             final = per_task(by, tasks, label, lambda r: r.final_success)
             n = int(sum(a.size for a in final))
             steps, reached_, ratio = {}, {}, {}
@@ -64,7 +66,7 @@ def compute(results_dirs: Path | Sequence[Path], reference: str | None = None, *
                 s = per_task(by, tasks, label, steps_at(lv))
                 steps[lv] = stats.steps_summary_ci(s, **kw)
                 reached_[lv] = stats.reached(np.concatenate(s))
-                ratio[lv] = None if label == reference else stats.steps_ratio_ci(s, steps_ref[lv], **kw)
+                ratio[lv] = None if label == reference else stats.steps_ratio_ci(s, steps_ref[lv], **limits, **kw)
             aucs = drop_nan(per_task(by, tasks, label, run_auc))
             meaningful = drop_nan(per_task(by, tasks, label, lambda r: r.meaningful))
             logs_meaningful = any(a.size for a in meaningful)

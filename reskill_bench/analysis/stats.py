@@ -19,6 +19,7 @@ The conventions follow rliable (Agarwal et al., NeurIPS 2021), written out here 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -35,11 +36,16 @@ PerTask = Sequence[np.ndarray]  # one 1-D array of per-run values for each task
 
 @dataclass(frozen=True)
 class Estimate:
-    """A point estimate with its (1 - alpha) bootstrap confidence interval."""
+    """A point estimate with its (1 - alpha) bootstrap confidence interval.
+
+    ``bound`` is empty for an estimate, or ``"<"`` / ``">"`` when censoring leaves only a bound: the true value
+    is below (above) ``value`` (:func:`steps_ratio_ci`).
+    """
 
     value: float
     lo: float
     hi: float
+    bound: str = ""
 
 
 # -------------------------------------------------------------------------------------------------
@@ -157,14 +163,25 @@ def probability_of_improvement(x: PerTask, y: PerTask):
     return _out(np.mean(np.stack(per_task), axis=0), single)
 
 
-def safe_ratio(num, den):
-    """``num / den`` for (possibly censored) step counts, elementwise: x/inf = 0, inf/x = inf, and
-    inf/inf, 0/0 are undefined (NaN)."""
+def ratio_bounds(num, den, num_limit: float, den_limit: float) -> tuple:
+    """The least and the greatest value ``num / den`` can have, elementwise, for (possibly censored) steps.
+
+    ``+inf`` marks a censored side: all that is known is that it exceeds its limit (the last env step at which
+    it was evaluated, ``num_limit`` or ``den_limit``). So a censored ``den`` gives ``(0, num / den_limit)``, a
+    censored ``num`` gives ``(num_limit / den, inf)``, both censored (or 0/0) give ``(nan, nan)``, and two
+    finite steps give their ratio twice. Replacing the censored side by its limit, rather than by ``inf``,
+    is what keeps a censored reference from reading as a ratio of 0.
+    """
     n = np.asarray(num, dtype=float)
     d = np.asarray(den, dtype=float)
+    n_cens, d_cens = np.isinf(n), np.isinf(d)
     with np.errstate(divide="ignore", invalid="ignore"):
-        r = n / d  # inf/inf and 0/0 -> nan, x/inf -> 0, inf/x -> inf, x/0 -> inf: the rules above
-    return float(r) if r.ndim == 0 else r
+        exact = n / d  # 0/0 -> nan, x/0 -> inf
+        lo = np.where(d_cens, 0.0, np.where(n_cens, num_limit / d, exact))
+        hi = np.where(n_cens, np.inf, np.where(d_cens, n / den_limit, exact))
+    both = n_cens & d_cens
+    lo, hi = np.where(both, np.nan, lo), np.where(both, np.nan, hi)
+    return (float(lo), float(hi)) if lo.ndim == 0 else (lo, hi)
 
 
 # -------------------------------------------------------------------------------------------------
@@ -260,12 +277,6 @@ def bootstrap_pair_ci(x: PerTask, y: PerTask, statistic: Callable, *, reps: int 
     return Estimate(float(statistic(x, y)), lo, hi)
 
 
-def median_steps_ratio(x: PerTask, ref: PerTask):
-    """Aggregate median steps-to-threshold of ``x`` (:func:`aggregate_median`) over that of ``ref``: below 1
-    the method reaches the level in fewer env steps than the reference."""
-    return safe_ratio(aggregate_median(x), aggregate_median(ref))
-
-
 def iqm_ci(per_task: PerTask, **kw) -> Estimate:
     """IQM over tasks x seeds with its stratified-bootstrap CI."""
     return bootstrap_ci(per_task, iqm, **kw)
@@ -277,9 +288,34 @@ def steps_summary_ci(per_task: PerTask, **kw) -> Estimate:
     return bootstrap_tasks_ci(per_task, aggregate_median, **kw)
 
 
-def steps_ratio_ci(x: PerTask, ref: PerTask, **kw) -> Estimate:
-    """Median steps-to-threshold of ``x`` over that of ``ref``, with a stratified-bootstrap CI."""
-    return bootstrap_pair_ci(x, ref, median_steps_ratio, **kw)
+def steps_ratio_ci(x: PerTask, ref: PerTask, *, x_limit: float, ref_limit: float, reps: int = DEFAULT_REPS,
+                   alpha: float = 0.05, seed: int = DEFAULT_SEED) -> Estimate:
+    """Aggregate median steps-to-threshold of ``x`` (:func:`aggregate_median`) over that of ``ref``, with a
+    stratified-bootstrap CI; below 1 the method reaches the level in fewer env steps than the reference.
+
+    Censored medians are bounded by :func:`ratio_bounds` (``x_limit``, ``ref_limit``: the env steps up to which
+    each side's runs were evaluated): when only the reference's median is censored the estimate is the upper
+    bound ``x / ref_limit`` with ``bound="<"``, when only the method's is, the lower bound
+    ``x_limit / ref`` with ``bound=">"``; both censored gives NaN. The CI is the outer one: its low end is
+    taken from every replicate's least possible ratio, its high end from every replicate's greatest, so it
+    covers whatever the censored runs would have taken. The replicates are those :func:`bootstrap_pair_ci`
+    draws (both methods resampled independently, seeds within tasks).
+    """
+    x, ref = _clean(x), _clean(ref)
+    if _pooled(x).size == 0 or _pooled(ref).size == 0:
+        return Estimate(float("nan"), float("nan"), float("nan"))
+    rng = np.random.default_rng(seed)
+    xr = stratified_resample(x, rng, reps)
+    rr = stratified_resample(ref, rng, reps)
+    lo_reps, hi_reps = ratio_bounds(aggregate_median(xr), aggregate_median(rr), x_limit, ref_limit)
+    lo, hi = percentile_interval(lo_reps, alpha)[0], percentile_interval(hi_reps, alpha)[1]
+    num, den = aggregate_median(x), aggregate_median(ref)
+    least, greatest = ratio_bounds(num, den, x_limit, ref_limit)
+    if math.isinf(den) and not math.isinf(num) and greatest > 0:
+        return Estimate(greatest, lo, hi, "<")
+    if math.isinf(num) and not math.isinf(den):
+        return Estimate(least, lo, hi, ">")
+    return Estimate(least, lo, hi)  # two finite medians (or a ratio of exactly 0), or NaN
 
 
 def probability_of_improvement_ci(x: PerTask, y: PerTask, **kw) -> Estimate:
@@ -290,7 +326,7 @@ def probability_of_improvement_ci(x: PerTask, y: PerTask, **kw) -> Estimate:
 __all__ = [
     "DEFAULT_REPS", "DEFAULT_SEED", "Estimate", "aggregate_median", "auc", "bootstrap_ci", "bootstrap_pair_ci",
     "bootstrap_tasks_ci", "censored_median",
-    "iqm", "iqm_ci", "median_steps_ratio", "percentile_interval", "probability_of_improvement",
-    "probability_of_improvement_ci", "reached", "safe_ratio", "steps_ratio_ci", "steps_summary_ci",
+    "iqm", "iqm_ci", "percentile_interval", "probability_of_improvement",
+    "probability_of_improvement_ci", "ratio_bounds", "reached", "steps_ratio_ci", "steps_summary_ci",
     "steps_to_threshold", "stratified_resample",
 ]

@@ -44,7 +44,8 @@ def _ci(e: stats.Estimate, f=fmt_num) -> str:
     if math.isinf(e.value) and math.isinf(e.lo):
         return f(e.value)  # every replicate censored: no interval to show
     bound = (lambda v: "inf" if math.isinf(v) else f(v)) if f is fmt_steps else f
-    return f"{f(e.value)} [{bound(e.lo)}, {bound(e.hi)}]"
+    side = f"{e.bound} " if e.bound else ""  # "< 0.20": censoring leaves only a bound (stats.steps_ratio_ci)
+    return f"{side}{f(e.value)} [{bound(e.lo)}, {bound(e.hi)}]"
 
 
 def _pct(level: float) -> str:
@@ -136,7 +137,7 @@ def main_csv(rep: Report) -> str:
     for lv in LEVELS:
         p = f"{lv * 100:.0f}"
         cols += [f"steps{p}_median", f"steps{p}_lo", f"steps{p}_hi", f"reached{p}", f"runs{p}",
-                 f"ratio{p}", f"ratio{p}_lo", f"ratio{p}_hi"]
+                 f"ratio{p}", f"ratio{p}_lo", f"ratio{p}_hi", f"ratio{p}_bound"]
     cols += ["auc_iqm", "auc_lo", "auc_hi", "auc_runs", "meaningful_iqm", "meaningful_lo", "meaningful_hi"]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -147,7 +148,7 @@ def main_csv(rep: Report) -> str:
         for lv in LEVELS:
             s, r = c.steps[lv], c.ratio[lv]
             row += [_num(s.value), _num(s.lo), _num(s.hi), *c.reached[lv]]
-            row += ["", "", ""] if r is None else [_num(r.value), _num(r.lo), _num(r.hi)]
+            row += ["", "", "", ""] if r is None else [_num(r.value), _num(r.lo), _num(r.hi), r.bound]
         row += [_num(c.auc.value), _num(c.auc.lo), _num(c.auc.hi), c.n_auc]
         m = c.meaningful
         row += ["", "", ""] if m is None else [_num(m.value), _num(m.lo), _num(m.hi)]
@@ -248,7 +249,9 @@ def table_files(rep: Report) -> dict[str, bytes]:
             f"steps, evaluation every {info.eval_every} steps over {info.eval_episodes} episodes. IQM with "
             f"stratified-bootstrap 95 % CIs over seeds; steps to a success level are censored medians "
             f"(`not reached`: half or more of the runs never got there; reached k/n counts them); ratios are "
-            f"the method's median steps over those of `{rep.reference}` (below 1: faster; n/a when neither "
+            f"the method's median steps over those of `{rep.reference}` (below 1: faster; `< r` or `> r`: a bound, "
+            f"where one side's median did not reach the level and the env steps it was evaluated to stand in "
+            f"for its steps, the CI then taking the censored runs at either extreme; n/a when neither "
             f"reaches the level). Task `all`: the IQMs are over every run of every task pooled; the steps "
             f"medians are the median over tasks of each task's median (rliable's aggregate median, with the "
             f"per-task mean replaced by the censored median).")
