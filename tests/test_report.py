@@ -447,3 +447,17 @@ def test_claims_when_reskill_starts_at_the_level():
             for s in range(2) for label, curve in (("reskill", [0.6] * 5), ("spirl", [0.0, 0.0, 0.6, 0.6, 0.6]))]
     row = claims(runs, {"reskill": "reskill", "spirl": "spirl"}, ["t"], grid, reps=100)[0]
     assert "ReSkill at the level from its first evaluation" in row.measured and row.verdict == "supported"
+
+
+def test_claims_when_reskill_never_reaches_the_level():
+    from reskill_bench.analysis.claims import claims
+    from reskill_bench.analysis.curves import Run
+
+    grid = evaluation_grid(1000, 250)
+    runs = [Run("t", label, s, Path(f"runs/t/{label}/seed-{s}"), "complete", steps=grid.copy(),
+                success=np.array(curve), final_success=curve[-1])
+            for s in range(2) for label, curve in (("reskill", [0.0] * 5), ("spirl", [0.0, 0.6, 0.6, 0.6, 0.6]))]
+    row = claims(runs, {"reskill": "reskill", "spirl": "spirl"}, ["t"], grid, reps=100)[0]
+    # more than 1000 steps over SPiRL's 250: a ratio above 4, i.e. slower, which excludes the paper's speed-up
+    assert "SPiRL's > 4.00 [4.00, inf] (ReSkill's median run did not reach it: speed-up < 0.25x)" in row.measured
+    assert row.verdict == "not supported"

@@ -137,6 +137,8 @@ def claims(runs: Sequence[Run], methods: dict[str, str], tasks: Sequence[str], g
             elif ratio.bound == "<":  # SPiRL's median is censored: the budget bounds its steps from below
                 speedup = (f"SPiRL's median run did not reach it within {limit:.0f} env steps: speed-up "
                            f"> {1 / ratio.value:.1f}x")
+            elif ratio.bound == ">" and math.isinf(ratio.value):
+                speedup = "ReSkill's median run did not reach it; SPiRL's was there from its first evaluation"
             elif ratio.bound == ">":
                 speedup = f"ReSkill's median run did not reach it: speed-up < {1 / ratio.value:.2f}x"
             elif ratio.value > 0:

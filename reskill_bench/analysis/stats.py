@@ -261,7 +261,7 @@ def bootstrap_tasks_ci(per_task: PerTask, statistic: Callable, *, reps: int = DE
 
 def bootstrap_pair_ci(x: PerTask, y: PerTask, statistic: Callable, *, reps: int = DEFAULT_REPS,
                       alpha: float = 0.05, seed: int = DEFAULT_SEED) -> Estimate:
-    """A statistic of two methods' runs (a ratio, or P(X > Y)), with a stratified-bootstrap CI.
+    """A statistic of two methods' runs (such as P(X > Y)), with a stratified-bootstrap CI.
 
     Each replicate resamples both methods independently, seeds within tasks (the runs of two methods are
     independent trials); ``statistic(x_per_task, y_per_task)`` gets the per-task arrays, 1-D for the point
