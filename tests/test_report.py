@@ -277,6 +277,9 @@ def test_report_gives_the_known_table(reported):
         assert (reported[0] / "tables" / f"main.{ext}").stat().st_size > 0
         assert (reported[0] / "tables" / f"ablation.{ext}").stat().st_size > 0
     assert r"\toprule" in (reported[0] / "tables" / "main.tex").read_text()
+    from reskill_bench.analysis.tables import latex
+    tex = latex(["ratio"], [["< 0.20 [0.00, 0.60]"], ["> 1.43"]], "bounds & 50 %")
+    assert r"\textless{} 0.20" in tex and r"\textgreater{} 1.43" in tex and r"bounds \& 50 \%" in tex
     summary = (reported[0] / "tables" / "summary.md").read_text()
     assert "| reskill | 7 | 1.00 [1.00, 1.00] | 250 [250, 250] (7/7) | 0.50 [0.50, 0.50] |" in summary
     assert "fetch-slippery-push |" not in summary  # aggregate rows only

@@ -110,7 +110,9 @@ def markdown(header: list[str], rows: list[list[str]]) -> str:
 
 
 _TEX = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_", "{": r"\{",
-        "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}", "`": ""}
+        "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}", "`": "",
+        # in OT1-encoded text "<" and ">" print as inverted punctuation; the bounds of censored ratios need them
+        "<": r"\textless{}", ">": r"\textgreater{}"}
 
 
 def latex(header: list[str], rows: list[list[str]], caption: str) -> str:
