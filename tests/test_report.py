@@ -440,27 +440,26 @@ def test_claims_from_runs_with_a_censored_reference_and_the_prior_ablation():
     assert claims(runs, {"spirl": "spirl"}, ["t"], grid) == []  # no ReSkill row: no claims
 
 
-def test_claims_when_reskill_starts_at_the_level():
+def _speed_claim(reskill_curve: list[float], spirl_curve: list[float]):
+    """The speed-up claim row of two seeds each of ReSkill and SPiRL on one task, each seed on the given curve
+    (evaluations every 250 of 1000 env steps)."""
     from reskill_bench.analysis.claims import claims
     from reskill_bench.analysis.curves import Run
 
     grid = evaluation_grid(1000, 250)
     runs = [Run("t", label, s, Path(f"runs/t/{label}/seed-{s}"), "complete", steps=grid.copy(),
                 success=np.array(curve), final_success=curve[-1])
-            for s in range(2) for label, curve in (("reskill", [0.6] * 5), ("spirl", [0.0, 0.0, 0.6, 0.6, 0.6]))]
-    row = claims(runs, {"reskill": "reskill", "spirl": "spirl"}, ["t"], grid, reps=100)[0]
+            for s in range(2) for label, curve in (("reskill", reskill_curve), ("spirl", spirl_curve))]
+    return claims(runs, {"reskill": "reskill", "spirl": "spirl"}, ["t"], grid, reps=100)[0]
+
+
+def test_claims_when_reskill_starts_at_the_level():
+    row = _speed_claim([0.6] * 5, [0.0, 0.0, 0.6, 0.6, 0.6])
     assert "ReSkill at the level from its first evaluation" in row.measured and row.verdict == "supported"
 
 
 def test_claims_when_reskill_never_reaches_the_level():
-    from reskill_bench.analysis.claims import claims
-    from reskill_bench.analysis.curves import Run
-
-    grid = evaluation_grid(1000, 250)
-    runs = [Run("t", label, s, Path(f"runs/t/{label}/seed-{s}"), "complete", steps=grid.copy(),
-                success=np.array(curve), final_success=curve[-1])
-            for s in range(2) for label, curve in (("reskill", [0.0] * 5), ("spirl", [0.0, 0.6, 0.6, 0.6, 0.6]))]
-    row = claims(runs, {"reskill": "reskill", "spirl": "spirl"}, ["t"], grid, reps=100)[0]
+    row = _speed_claim([0.0] * 5, [0.0, 0.6, 0.6, 0.6, 0.6])
     # more than 1000 steps over SPiRL's 250: a ratio above 4, i.e. slower, which excludes the paper's speed-up
     assert "SPiRL's > 4.00 [4.00, inf] (ReSkill's median run did not reach it: speed-up < 0.25x)" in row.measured
     assert row.verdict == "not supported"

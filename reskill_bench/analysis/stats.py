@@ -270,11 +270,16 @@ def bootstrap_pair_ci(x: PerTask, y: PerTask, statistic: Callable, *, reps: int 
     x, y = _clean(x), _clean(y)
     if _pooled(x).size == 0 or _pooled(y).size == 0:
         return Estimate(float("nan"), float("nan"), float("nan"))
-    rng = np.random.default_rng(seed)
-    xr = stratified_resample(x, rng, reps)
-    yr = stratified_resample(y, rng, reps)
-    lo, hi = percentile_interval(statistic(xr, yr), alpha)
+    lo, hi = percentile_interval(statistic(*_pair_replicates(x, y, reps, seed)), alpha)
     return Estimate(float(statistic(x, y)), lo, hi)
+
+
+def _pair_replicates(x: list[np.ndarray], y: list[np.ndarray], reps: int,
+                     seed: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Two methods' bootstrap replicates from one generator: ``x``'s, then ``y``'s, each resampled on its own
+    (seeds within tasks), since the runs of two methods are independent trials."""
+    rng = np.random.default_rng(seed)
+    return stratified_resample(x, rng, reps), stratified_resample(y, rng, reps)
 
 
 def iqm_ci(per_task: PerTask, **kw) -> Estimate:
@@ -304,9 +309,7 @@ def steps_ratio_ci(x: PerTask, ref: PerTask, *, x_limit: float, ref_limit: float
     x, ref = _clean(x), _clean(ref)
     if _pooled(x).size == 0 or _pooled(ref).size == 0:
         return Estimate(float("nan"), float("nan"), float("nan"))
-    rng = np.random.default_rng(seed)
-    xr = stratified_resample(x, rng, reps)
-    rr = stratified_resample(ref, rng, reps)
+    xr, rr = _pair_replicates(x, ref, reps, seed)
     lo_reps, hi_reps = ratio_bounds(aggregate_median(xr), aggregate_median(rr), x_limit, ref_limit)
     lo, hi = percentile_interval(lo_reps, alpha)[0], percentile_interval(hi_reps, alpha)[1]
     num, den = aggregate_median(x), aggregate_median(ref)
