@@ -68,15 +68,20 @@ def _quiet_writer_threads() -> None:
 
 
 def _keep_caches_in_ours() -> None:
-    """Torch's compiler cache (``torchinductor_<user>``, made in $TMPDIR as soon as an optimizer is built)
-    goes under the harness's cache root unless the user placed it: nothing is written outside --out and the
-    cache."""
+    """Nothing is written outside --out, the cache and TMPDIR: other libraries' caches go under the harness's
+    cache root unless the user placed them. Torch's compiler cache (``torchinductor_<user>``, made in $TMPDIR
+    as soon as an optimizer is built), and matplotlib's config and font cache (``~/.config/matplotlib``,
+    ``~/.cache/matplotlib``, made at its import by ``report`` and ``skills-eval --filmstrip``): set here,
+    before either is imported. (The GL drivers' shader caches are placed by
+    :func:`reskill_bench.render.ensure_gl`, which every rendering path calls.)"""
     import os
 
-    if "TORCHINDUCTOR_CACHE_DIR" not in os.environ:
-        from reskill_bench.store import default_root
+    from reskill_bench.store import default_root
 
-        os.environ["TORCHINDUCTOR_CACHE_DIR"] = str(default_root().absolute() / "torchinductor")
+    root = default_root().absolute()
+    for var, sub in (("TORCHINDUCTOR_CACHE_DIR", "torchinductor"), ("MPLCONFIGDIR", "matplotlib")):
+        if not os.environ.get(var):  # matplotlib takes an empty MPLCONFIGDIR for none
+            os.environ[var] = str(root / sub)
 
 
 def _one_line(text: str) -> str:

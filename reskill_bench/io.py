@@ -110,6 +110,39 @@ def atomic_write_csv(path: str | os.PathLike, rows: Iterable[Mapping[str, Any]],
     atomic_write_text(path, buf.getvalue())
 
 
+#: JSON nested deeper than this is a damaged file: nothing the harness writes nests beyond a handful of
+#: levels, and a hostile file nested 200,000 deep would otherwise end in a RecursionError traceback
+MAX_JSON_DEPTH = 100
+
+
+def json_depth(obj: Any, limit: int = MAX_JSON_DEPTH) -> int:
+    """How deeply lists and objects nest in ``obj`` (a scalar is 0), counted without recursion and without
+    looking further than ``limit + 1`` levels."""
+    deepest, stack = 0, [(obj, 0)]
+    while stack:
+        value, depth = stack.pop()
+        if isinstance(value, (list, dict)):
+            depth += 1
+            deepest = max(deepest, depth)
+            if depth > limit:
+                break
+            stack.extend((v, depth) for v in (value.values() if isinstance(value, dict) else value))
+    return deepest
+
+
+def loads_json(text: str | bytes) -> Any:
+    """``json.loads`` that refuses JSON nested deeper than :data:`MAX_JSON_DEPTH` with a ValueError (as it
+    does any other malformed JSON) instead of a RecursionError from the parser or whoever reads it."""
+    try:
+        obj = json.loads(text)
+    except RecursionError:
+        raise ValueError(f"nested deeper than {MAX_JSON_DEPTH} levels") from None
+    if json_depth(obj) > MAX_JSON_DEPTH:
+        raise ValueError(f"nested deeper than {MAX_JSON_DEPTH} levels")
+    return obj
+
+
 def read_json(path: str | os.PathLike) -> Any:
-    with open(path) as f:
-        return json.load(f)
+    """A JSON file's contents; malformed or too deeply nested JSON is a ValueError (see :func:`loads_json`)."""
+    with open(path, "rb") as f:
+        return loads_json(f.read())

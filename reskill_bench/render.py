@@ -13,6 +13,10 @@ The pieces, each usable alone:
   step) and renders a frame after the reset and after every step, with the step and the success flag drawn.
 * :func:`write_video` writes the frames as a GIF (pillow) or an MP4 (imageio's ffmpeg).
 
+Rendering writes nothing outside the output file and the harness's cache: :func:`ensure_gl` points the GL
+drivers' on-disk shader caches into the cache root (:func:`keep_shader_caches_in`) before any GL library
+makes a context.
+
 The success flag is a solid box in the top-right corner (:func:`flag_box`): green while ``is_success`` holds
 at that step, red otherwise; :func:`read_flag` reads it back from a frame (the tests use it).
 """
@@ -54,6 +58,38 @@ r.update_scene(d)
 assert r.render().shape == (16, 16, 3)
 r.close()
 """
+
+
+#: the variables that place (or turn off) the GL drivers' shader caches: Mesa's (current and legacy names)
+#: and NVIDIA's; any of them set by the user leaves that driver's cache where the user put it
+MESA_CACHE_VARS = ("MESA_SHADER_CACHE_DIR", "MESA_GLSL_CACHE_DIR", "MESA_SHADER_CACHE_DISABLE",
+                   "MESA_GLSL_CACHE_DISABLE")
+NVIDIA_CACHE_VARS = ("__GL_SHADER_DISK_CACHE_PATH", "__GL_SHADER_DISK_CACHE")
+
+
+def keep_shader_caches_in(root: Path, env: dict[str, str] | None = None) -> None:
+    """Point the GL drivers' shader caches under ``root`` in ``env`` (default ``os.environ``), for every
+    process that renders after it (this one, and the probe subprocesses that inherit it).
+
+    Mesa (OSMesa, EGL's llvmpipe) otherwise writes ``mesa_shader_cache/`` under ``$XDG_CACHE_HOME`` or under
+    the *login account's* home from the password database, not ``$HOME``; NVIDIA's driver writes
+    ``~/.nv/GLCache``. The drivers read these variables when they create a context, so setting them before
+    the first frame is early enough even where the library is already loaded. The directories are made here
+    (Mesa does not make a missing parent: it says so on stderr and caches nothing); where they cannot be,
+    the caches are turned off instead."""
+    env = os.environ if env is None else env
+    for names, target, place, off in (
+            (MESA_CACHE_VARS, root / "mesa_shader_cache", ("MESA_SHADER_CACHE_DIR", "MESA_GLSL_CACHE_DIR"),
+             {"MESA_SHADER_CACHE_DISABLE": "true", "MESA_GLSL_CACHE_DISABLE": "true"}),
+            (NVIDIA_CACHE_VARS, root / "nvidia_shader_cache", ("__GL_SHADER_DISK_CACHE_PATH",),
+             {"__GL_SHADER_DISK_CACHE": "0"})):
+        if any(v in env for v in names):
+            continue
+        try:
+            target.mkdir(parents=True, exist_ok=True)
+            env.update(dict.fromkeys(place, str(target)))
+        except OSError:
+            env.update(off)
 
 
 class NoGLBackend(UserError):
@@ -117,10 +153,14 @@ def ensure_gl() -> str:
     imported: its platform is then fixed for the process). Gymnasium's MuJoCo renderer reads ``MUJOCO_GL``
     when it creates its context and PyOpenGL reads ``PYOPENGL_PLATFORM`` when first imported, so setting
     them here, before any env renders, is early enough even though ``mujoco`` itself is already imported.
+    The drivers' shader caches go under the harness's cache first (:func:`keep_shader_caches_in`).
     """
     global _chosen
     if _chosen is not None:
         return _chosen
+    from reskill_bench.store import default_root
+
+    keep_shader_caches_in(default_root().absolute())
     wanted = os.environ.get("MUJOCO_GL", "").strip().lower()
     candidates = [wanted] if wanted else []
     if not (wanted and "OpenGL" in sys.modules):

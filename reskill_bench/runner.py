@@ -9,6 +9,7 @@ env with fixed evaluation seeds and deterministic actions. It writes this run di
     summary.json     status (complete/failed), final figures
     provenance.json  git commit and dirty flag, package versions, host, CPU model, start and end times
     tb/              TensorBoard logs
+    .run.lock        while it runs: one run at a time on a run directory (see :mod:`reskill_bench.lock`)
 
 A checkpoint (agent state, step count, the metrics rows so far) is written atomically after evaluations into
 the cache, outside the run directory; a killed run restarted with the same arguments resumes from it and
@@ -172,18 +173,27 @@ def cpu_model() -> str:
     return platform.processor()
 
 
-def provenance() -> dict[str, Any]:
-    """Where and with what a run was produced."""
-    src = Path(__file__).resolve().parent.parent
+def git_state(src: Path) -> tuple[str | None, bool | None]:
+    """``(commit, dirty)`` of the git checkout at ``src`` (``(None, None)`` outside one, or without git).
+
+    Read with ``--no-optional-locks``: a plain ``git status`` refreshes the index and so takes
+    ``.git/index.lock`` for a moment, which fails a concurrent run's (or the user's own) git command."""
+    git = ["git", "--no-optional-locks", "-C", str(src)]
     commit, dirty = None, None
     try:
-        commit = subprocess.run(["git", "-C", str(src), "rev-parse", "HEAD"], capture_output=True, text=True,
+        commit = subprocess.run([*git, "rev-parse", "HEAD"], capture_output=True, text=True,
                                 timeout=10).stdout.strip() or None
         if commit:
-            dirty = bool(subprocess.run(["git", "-C", str(src), "status", "--porcelain", "--untracked-files=no"],
+            dirty = bool(subprocess.run([*git, "status", "--porcelain", "--untracked-files=no"],
                                         capture_output=True, text=True, timeout=10).stdout.strip())
     except (OSError, subprocess.SubprocessError):
         pass
+    return commit, dirty
+
+
+def provenance() -> dict[str, Any]:
+    """Where and with what a run was produced."""
+    commit, dirty = git_state(Path(__file__).resolve().parent.parent)
     from importlib import metadata
 
     versions = {}
@@ -223,9 +233,10 @@ class RunDir:
         if not self.summary.exists():
             return None
         try:
-            return read_json(self.summary).get("status")
+            summary = read_json(self.summary)
         except (OSError, ValueError):
             return None
+        return summary.get("status") if isinstance(summary, dict) else None
 
 
 def checkpoint_path(resolved: Mapping[str, Any], out_dir: Path, cache_dir: Path | None = None) -> Path:
@@ -245,48 +256,70 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
 
 def run_trial(trial: TrialConfig, out_dir: str | os.PathLike, *, store=None, cache_dir: Path | None = None,
               progress: bool = True, torch_threads: int | None = 1,
-              on_eval: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+              on_eval: Callable[[dict[str, Any]], None] | None = None,
+              lock_owner: str | None = None) -> dict[str, Any]:
     """Train and evaluate one trial into ``out_dir``; returns its summary.
 
     Resumes from the trial's checkpoint if there is one; a trial already complete with the same config is
-    not run again. ``out_dir`` holding a different config is a UserError (nothing is overwritten).
+    not run again. ``out_dir`` holding a different config is a UserError (nothing is overwritten). While it
+    works the run holds ``<out_dir>/.run.lock`` (:func:`reskill_bench.lock.run_lock`): a second run on the
+    same directory refuses with one line (:class:`~reskill_bench.lock.LockHeld`), a lock left by a killed
+    run is taken over. ``lock_owner`` is a sweep's (see :mod:`reskill_bench.lock`). A complete run is
+    reported without taking the lock, so a finished, read-only run directory can be asked again.
     """
+    from reskill_bench.lock import run_lock
+
     if torch_threads:
         torch.set_num_threads(torch_threads)
     task, method, config, resolved = resolve_config(trial)
     run = RunDir(Path(out_dir))
-    if run.config.exists():
-        try:
-            old = read_json(run.config)
-        except (OSError, ValueError):
-            raise UserError(f"{run.config} is unreadable; move the run directory away to start over") from None
-        if old.get("hash") != resolved["hash"]:
-            raise UserError(f"{run.path} holds a run of another config (hash {old.get('hash')}, this one "
-                            f"{resolved['hash']}); choose another --out")
-        if run.status() == "complete":
-            summary = read_json(run.summary)
-            summary["skipped"] = True
-            if progress:
-                print(f"{run.path}: already complete ({summary.get('final_success_rate')}); nothing to do")
-            return summary
+    done = _already_complete(run, resolved, progress)
+    if done is not None:
+        return done
     run.path.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(run.config, resolved)
+    with run_lock(run.path, owner=lock_owner):
+        done = _already_complete(run, resolved, progress)  # another run may have finished it meanwhile
+        if done is not None:
+            return done
+        atomic_write_json(run.config, resolved)
 
-    started = _now()
-    prov = provenance()
-    prov["started"] = started
-    atomic_write_json(run.provenance, prov)
+        started = _now()
+        prov = provenance()
+        prov["started"] = started
+        atomic_write_json(run.provenance, prov)
+        try:
+            summary = _train(trial, task, method, config, resolved, run, store, cache_dir, progress, on_eval)
+        except (UserError, KeyboardInterrupt):
+            raise
+        except Exception as exc:
+            _record_failed(run, exc, resolved["hash"])
+            if isinstance(exc, OSError) and exc.filename is None:
+                exc.filename = str(run.path)  # TensorBoard's writes fail without naming their file
+            raise
+        prov["ended"] = _now()
+        atomic_write_json(run.provenance, prov)
+    return summary
+
+
+def _already_complete(run: RunDir, resolved: Mapping[str, Any], progress: bool) -> dict[str, Any] | None:
+    """The summary of a complete run of this config in ``run`` (marked ``skipped``), or None when there is
+    none yet; a run directory of another config (or an unreadable one) is a UserError."""
+    if not run.config.exists():
+        return None
     try:
-        summary = _train(trial, task, method, config, resolved, run, store, cache_dir, progress, on_eval)
-    except (UserError, KeyboardInterrupt):
-        raise
-    except Exception as exc:
-        _record_failed(run, exc, resolved["hash"])
-        if isinstance(exc, OSError) and exc.filename is None:
-            exc.filename = str(run.path)  # TensorBoard's writes fail without naming their file
-        raise
-    prov["ended"] = _now()
-    atomic_write_json(run.provenance, prov)
+        old = read_json(run.config)
+    except (OSError, ValueError):
+        raise UserError(f"{run.config} is unreadable; move the run directory away to start over") from None
+    if not isinstance(old, dict) or old.get("hash") != resolved["hash"]:
+        other = old.get("hash") if isinstance(old, dict) else None
+        raise UserError(f"{run.path} holds a run of another config (hash {other}, this one "
+                        f"{resolved['hash']}); choose another --out")
+    if run.status() != "complete":
+        return None
+    summary = read_json(run.summary)
+    summary["skipped"] = True
+    if progress:
+        print(f"{run.path}: already complete ({summary.get('final_success_rate')}); nothing to do")
     return summary
 
 

@@ -19,6 +19,10 @@ manifest is never mistaken for a complete artifact. Opening a store removes the 
 :meth:`ArtifactStore.clean_partial` removes those of dead builders on request. On a multi-node cluster
 the root must be shared storage (rename is atomic within one filesystem).
 
+An artifact moves between machines as a ``.tar.gz`` (:meth:`ArtifactStore.export_artifact`,
+:meth:`ArtifactStore.import_artifact`); the format and the checks an import makes before anything lands in
+the store are in :mod:`reskill_bench.archive` and ``docs/artifacts.md``.
+
 Example::
 
     store = ArtifactStore()
@@ -28,13 +32,12 @@ Example::
 
 from __future__ import annotations
 
-import gzip
 import hashlib
 import json
 import os
 import shutil
 import socket
-import tarfile
+import sys
 import tempfile
 import time
 from collections.abc import Callable, Mapping
@@ -43,13 +46,14 @@ from typing import Any
 
 import numpy as np
 
+from reskill_bench import archive
 from reskill_bench.errors import UserError
 from reskill_bench.io import current_umask
 
 __all__ = ["ArtifactStore", "canonical_json", "default_root", "MANIFEST", "ENV_VAR", "ARCHIVE_SUFFIX"]
 
 ENV_VAR = "RESKILL_BENCH_CACHE"
-MANIFEST = "ARTIFACT.json"
+MANIFEST = archive.MANIFEST
 
 
 #: what ``export_artifact`` writes and ``import_artifact`` reads
@@ -215,6 +219,8 @@ class ArtifactStore:
     def export_artifact(self, kind: str, key: str, out_file: str | os.PathLike) -> Path:
         """Write the complete artifact ``kind/key`` to ``out_file`` (a ``.tar.gz`` of ``<kind>/<key>/``
         without its TensorBoard logs; members sorted, times zeroed, so the same artifact gives the same bytes).
+        The archive's manifest is the artifact's plus each file's size and SHA-256 and the total unpacked
+        size (the format: :mod:`reskill_bench.archive`), so an import can tell a damaged or swapped file.
 
         Why: an artifact that is expensive or not bit-reproducible across machines (a trained skill model)
         can be shipped with committed results and imported on a fresh machine, instead of rebuilt."""
@@ -224,92 +230,162 @@ class ArtifactStore:
         out = Path(out_file)
         if out.exists():
             raise UserError(f"{out} exists; not overwriting it")
-        files = sorted(p for p in src.rglob("*") if p.is_file()
-                       and p.relative_to(src).parts[0] not in ARCHIVE_SKIP)
+        files = _archived_files(src)
+        manifest = {**self.manifest(kind, key), **archive.file_table(src, files)}
+        text = (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode()
         tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
         try:
-            with open(tmp, "wb") as raw, gzip.GzipFile(filename="", fileobj=raw, mode="wb", mtime=0) as gz, \
-                    tarfile.open(fileobj=gz, mode="w") as tar:
-                for f in files:
-                    info = tar.gettarinfo(str(f), arcname=f"{kind}/{key}/{f.relative_to(src).as_posix()}")
-                    info.mtime, info.uid, info.gid, info.uname, info.gname, info.mode = 0, 0, 0, "", "", 0o644
-                    with open(f, "rb") as fh:
-                        tar.addfile(info, fh)
+            archive.write_archive(tmp, f"{kind}/{key}", text, files)
             os.replace(tmp, out)
         finally:
             tmp.unlink(missing_ok=True)
         return out
 
-    def import_artifact(self, archive: str | os.PathLike) -> tuple[str, str, bool]:
-        """Add the artifact in ``archive`` (written by :meth:`export_artifact`) to this store.
+    def import_artifact(self, archive_file: str | os.PathLike, *, max_bytes: int | None = None,
+                        max_file_bytes: int | None = None,
+                        note: Callable[[str], None] | None = None) -> tuple[str, str, bool]:
+        """Add the artifact in ``archive_file`` (written by :meth:`export_artifact`) to this store.
 
-        The manifest's key must be the key of its own kind, params and version, and the archive's folder
-        must be named by it: an archive whose contents do not match the key it claims is refused, so an
-        imported artifact is exactly what the store would have built under that key. An artifact already in
-        the store is left as it is. Returns (kind, key, whether it was imported now)."""
-        archive = Path(archive)
+        The whole archive is read and checked before anything lands in the store (the checks:
+        :mod:`reskill_bench.archive`): gzip CRC, member types and names, sizes against the caps
+        (``max_bytes`` in all and ``max_file_bytes`` per file, else ``$RESKILL_BENCH_ARCHIVE_MAX_BYTES`` and
+        ``$RESKILL_BENCH_ARCHIVE_MAX_FILE_BYTES``, else 512 and 256 MiB), the manifest's shape, every file
+        against the size and SHA-256 its manifest records, and the manifest's key against its own kind,
+        params and version, so an imported artifact is exactly what the store would have built under that
+        key. Only then is it unpacked into a temporary folder beside its place, checked again as written,
+        and renamed into place; a refusal is a one-line :class:`UserError` and leaves the store as it was.
+
+        An archive from before file hashes were recorded is imported with the hashes of what it holds
+        written into the stored manifest, and ``note`` (default: a line on stderr) is told that its files
+        could not be checked. An artifact already in the store is left as it is. Returns (kind, key,
+        whether it was imported now)."""
+        path = Path(archive_file)
+        limits = archive.Limits.resolve(max_bytes, max_file_bytes)
         try:
-            tar = tarfile.open(archive, mode="r:gz")
-        except (OSError, tarfile.TarError) as exc:
-            raise UserError(f"cannot read artifact archive {archive}: {exc}") from None
-        with tar:
-            members = tar.getmembers()
-            tops = {tuple(Path(m.name).parts[:2]) for m in members}
-            if len(tops) != 1 or len(next(iter(tops))) != 2:
-                raise UserError(f"{archive} is not an artifact archive (expected one <kind>/<key>/ folder)")
-            kind, key = next(iter(tops))
-            _check_kind(kind)
-            if self.exists(kind, key):
-                return kind, key, False
-            parent = self.root / kind
-            parent.mkdir(parents=True, exist_ok=True)
+            found = archive.read_archive(path, limits)
+            manifest = archive.parse_manifest(found.manifest_bytes)
+            _check_claim(found, manifest)
+            hashed = archive.check_files(manifest, found)
+        except archive.ArchiveError as exc:
+            raise UserError(f"cannot import artifact archive {path}: {exc}; nothing imported") from None
+        kind, key = found.kind, found.key
+        if self._complete(kind, key):
+            return kind, key, False
+        new = self._unpack(path, limits, found, None if hashed else manifest)
+        if new and not hashed:
+            (note or _note)(f"{path} has no file hashes (exported before they were recorded), so its files could "
+                            f"not be checked against them; imported, with the hashes of what it held recorded")
+        return kind, key, new
+
+    def _complete(self, kind: str, key: str) -> bool:
+        """A complete artifact, and not through a link (the store never holds one; an old import could
+        have left one, which is debris)."""
+        return not self.path(kind, key).is_symlink() and self.exists(kind, key)
+
+    def _unpack(self, path: Path, limits: archive.Limits, found: archive.Contents,
+                unhashed: dict[str, Any] | None) -> bool:
+        """Unpack the checked archive beside its place and rename it in; False if another process won the
+        race. ``unhashed``: the manifest of an archive without file hashes, written back with them."""
+        kind, key = found.kind, found.key
+        parent = self.root / kind
+        made = _make_dirs(parent)
+        tmp: Path | None = None
+        placed = False
+        try:
             tmp = Path(tempfile.mkdtemp(prefix=f".{key}.tmp-{os.getpid()}@{_host()}-", dir=parent))
             try:
-                tar.extractall(tmp, filter="data")
-                unpacked = tmp / kind / key
-                try:
-                    manifest = json.loads((unpacked / MANIFEST).read_text())
-                except (OSError, ValueError) as exc:
-                    raise UserError(f"{archive}: no readable {MANIFEST} ({exc})") from None
-                claimed = manifest.get("key")
-                actual = self.key(manifest.get("kind", ""), manifest.get("params", {}), manifest.get("version", 1))
-                if manifest.get("kind") != kind or claimed != key or actual != key:
-                    raise UserError(f"{archive}: its manifest does not match its key (folder {kind}/{key}, manifest "
-                                    f"{manifest.get('kind')}/{claimed}, params hash to {actual}); refusing it")
-                os.chmod(unpacked, 0o777 & ~current_umask())
-                target = self.path(kind, key)
-                if target.exists() and not self.exists(kind, key):
-                    shutil.rmtree(target)  # a directory without a manifest is debris, not an artifact
-                try:
-                    os.rename(unpacked, target)
-                except OSError:
-                    if not self.exists(kind, key):
-                        raise
-                    return kind, key, False
-            finally:
-                shutil.rmtree(tmp, ignore_errors=True)
-        return kind, key, True
+                again = archive.read_archive(path, limits, dest=tmp)
+            except archive.ArchiveError as exc:
+                raise UserError(f"cannot import artifact archive {path}: {exc}; nothing imported") from None
+            if again.files != found.files:
+                raise UserError(f"cannot import artifact archive {path}: it changed while being imported; "
+                                f"nothing imported")
+            if unhashed is not None:
+                rels = [rel for rel in found.files if rel != MANIFEST]
+                complete = {**unhashed, **archive.file_table(tmp, rels)}
+                _write_atomic(tmp / MANIFEST, json.dumps(complete, indent=2, sort_keys=True) + "\n")
+            os.chmod(tmp, 0o777 & ~current_umask())  # mkdtemp's 0o700 would hide the artifact from others
+            target = self.path(kind, key)
+            if not self._complete(kind, key):  # another import may have just finished: that one stays
+                _remove_debris(target)
+            try:
+                os.rename(tmp, target)
+                placed = True
+            except OSError:
+                if not self._complete(kind, key):  # lost a race only if the winner is complete
+                    raise
+            return placed
+        finally:
+            if not placed:
+                if tmp is not None:
+                    shutil.rmtree(tmp, ignore_errors=True)
+                for d in reversed(made):  # a refusal leaves no new empty <kind>/ (or root) behind
+                    _rmdir_quiet(d)
 
-    def clean_partial(self, kind: str | None = None, older_than_s: float = 0.0) -> list[Path]:
-        """Remove leftover temporary build directories (of dead builds) and manifest-less debris.
 
-        Only directories whose builder process is gone (or that are older than ``older_than_s`` when the
-        pid cannot be checked) are removed; returns what was removed.
-        """
-        kinds = [kind] if kind else [p.name for p in self.root.iterdir() if p.is_dir()] if self.root.is_dir() else []
-        removed = []
-        for k in kinds:
-            d = self.root / k
-            if not d.is_dir():
-                continue
-            for p in d.iterdir():
-                if p.name.startswith(".") and ".tmp-" in p.name:
-                    pid = _tmp_pid(p.name)
-                    alive = pid is not None and pid_alive(pid)
-                    if not alive and time.time() - p.stat().st_mtime >= older_than_s:
-                        shutil.rmtree(p, ignore_errors=True)
-                        removed.append(p)
-        return removed
+def _archived_files(src: Path) -> dict[str, Path]:
+    """The files of the artifact at ``src`` an archive holds (relative path -> file): all but the manifest
+    (written separately) and the TensorBoard logs. Refused: a link, or a name import would refuse."""
+    files = {}
+    for p in sorted(src.rglob("*")):
+        rel = p.relative_to(src).as_posix()
+        if rel.split("/")[0] in ARCHIVE_SKIP or rel == MANIFEST or (p.is_dir() and not p.is_symlink()):
+            continue
+        if p.is_symlink() or not p.is_file():
+            raise UserError(f"{p} is not a regular file; an artifact archive holds regular files only")
+        try:
+            archive.split_name(rel)
+        except archive.ArchiveError as exc:
+            raise UserError(f"{p}: cannot go in an artifact archive: {exc}") from None
+        files[rel] = p
+    return files
+
+
+def _check_claim(found: archive.Contents, manifest: Mapping[str, Any]) -> None:
+    """The manifest names the archive's folder and its params hash to that key."""
+    kind, key = manifest["kind"], manifest["key"]
+    try:
+        actual = ArtifactStore.key(kind, manifest["params"], manifest["version"])
+    except (TypeError, ValueError) as exc:  # a kind _check_kind refuses, a value canonical_json cannot hash
+        raise archive.ArchiveError(f"damaged manifest {MANIFEST} ({exc})") from None
+    if (kind, key) != (found.kind, found.key) or actual != key:
+        raise archive.ArchiveError(f"its manifest does not match its key (folder {found.kind}/{found.key}, "
+                                   f"manifest {ascii(kind)[:80]}/{ascii(key)[:80]}, params hash to {actual})")
+
+
+def _make_dirs(d: Path) -> list[Path]:
+    """``mkdir -p d``; returns the folders it created, outermost first, so a refusal can remove them."""
+    missing = []
+    while not d.exists() and d != d.parent:
+        missing.append(d)
+        d = d.parent
+    made = []
+    for m in reversed(missing):
+        try:
+            m.mkdir()
+            made.append(m)
+        except FileExistsError:
+            pass  # another process made it: theirs, not ours to remove
+    return made
+
+
+def _rmdir_quiet(d: Path) -> None:
+    try:
+        d.rmdir()  # only if empty: something another process put there stays
+    except OSError:
+        pass
+
+
+def _remove_debris(target: Path) -> None:
+    """What sits where a complete artifact is about to go: a link, a file, or a folder without a manifest."""
+    if target.is_symlink() or target.is_file():
+        target.unlink()
+    elif target.exists():
+        shutil.rmtree(target)  # a directory without a manifest is debris, not an artifact
+
+
+def _note(text: str) -> None:
+    print(f"reskill-bench: note: {text}", file=sys.stderr)
 
 
 def _check_kind(kind: str) -> None:

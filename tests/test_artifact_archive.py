@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import tarfile
@@ -38,7 +39,11 @@ def test_round_trip_is_exact_and_reproducible(tmp_path):
     assert fresh.import_artifact(first) == ("skill-model", key, True)
     got = fresh.path("skill-model", key)
     assert (got / "model.pt").read_bytes() == (store.path("skill-model", key) / "model.pt").read_bytes()
-    assert fresh.manifest("skill-model", key) == store.manifest("skill-model", key)
+    size = len((got / "model.pt").read_bytes())
+    files = {"model.pt": {"size": size, "sha256": hashlib.sha256((got / "model.pt").read_bytes()).hexdigest()}}
+    # the store's manifest, plus each file's size and hash and the total, which the archive records
+    assert fresh.manifest("skill-model", key) == {**store.manifest("skill-model", key), "files": files,
+                                                  "unpacked_size": size}
     assert not (got / "tb").exists()  # build logs stay behind
     assert fresh.import_artifact(first) == ("skill-model", key, False)
 
@@ -74,7 +79,7 @@ def test_an_archive_whose_contents_do_not_match_its_key_is_refused(tmp_path):
     with pytest.raises(UserError, match="does not match its key"):
         fresh.import_artifact(bad)
     assert fresh.list("skill-model") == []
-    assert not any(p.name.startswith(".") for p in (tmp_path / "b" / "skill-model").iterdir())  # no debris
+    assert not (tmp_path / "b" / "skill-model").exists()  # no debris, not even an empty <kind>/
 
 
 def test_bad_archives_are_one_line_errors(tmp_path, capsys, monkeypatch):
@@ -83,7 +88,7 @@ def test_bad_archives_are_one_line_errors(tmp_path, capsys, monkeypatch):
     junk.write_bytes(b"not a tarball")
     assert main(["artifacts", "import", str(junk)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "cannot read artifact archive" in err[0]
+    assert len(err) == 1 and "cannot import artifact archive" in err[0] and "not a .tar.gz" in err[0]
     flat = tmp_path / "flat.tar.gz"
     with tarfile.open(flat, "w:gz") as tar:
         tar.addfile(tarfile.TarInfo("loose-file"), io.BytesIO(b""))

@@ -4,9 +4,11 @@ A results directory is what ``reskill-bench sweep`` writes: ``sweep.yaml`` (the 
 ``runs/<task>/<label>/seed-<k>/`` holding ``config.json``, ``metrics.csv`` and ``summary.json``. Every trial the
 spec names is accounted for as *complete* (summary status ``complete``, files consistent; its curve is
 used), *failed* (status ``failed``; listed with the recorded error), *damaged* (files that contradict each
-other or cannot be read: a garbage ``summary.json`` or ``config.json``, a ``metrics.csv`` cut short of what
-``summary.json`` says, a config of another spec; listed with the file and what is wrong) or *missing* (no
-run directory, or no ``summary.json`` yet). Nothing is dropped silently. The files are only read, never
+other or cannot be read: a garbage ``summary.json`` or ``config.json`` (JSON nested deeper than
+:data:`reskill_bench.io.MAX_JSON_DEPTH` levels included), a ``metrics.csv`` cut short of what
+``summary.json`` says, env steps that are not finite or that run past the budget by more than
+:func:`overshoot_allowance`, a config of another spec; listed with the file and what is wrong) or *missing*
+(no run directory, or no ``summary.json`` yet). Nothing is dropped silently. The files are only read, never
 written.
 
 Alignment rule (:func:`align`): runs evaluate at their own env steps (agents that train in whole rollouts
@@ -19,7 +21,6 @@ last one is NaN: a curve is never extrapolated.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,7 +29,10 @@ import numpy as np
 import yaml
 
 from reskill_bench.errors import UserError
+from reskill_bench.io import loads_json
 
+#: why a trial with no directory under runs/ is missing
+NO_RUN_DIR = "no run directory"
 #: columns every metrics.csv has (runner.py); method-specific columns follow them
 REQUIRED_COLUMNS = ("env_steps", "success_rate")
 MEANINGFUL_COLUMN = "meaningful_skill_ratio"
@@ -156,6 +160,8 @@ def load_sweep_info(results_dir: Path) -> SweepInfo:
         raw = yaml.safe_load(path.read_text(encoding="utf-8"))
     except yaml.YAMLError as exc:
         raise UserError(f"{path}: not valid YAML: {getattr(exc, 'problem', exc)}") from None
+    except RecursionError:
+        raise UserError(f"{path}: nested too deeply to be a sweep spec") from None
     except UnicodeDecodeError:
         raise UserError(f"{path}: not a UTF-8 text file") from None
     except OSError as exc:
@@ -219,8 +225,9 @@ def read_metrics(path: Path):
             raise UserError(f"{path}: malformed metrics file: non-numeric {col} {df[col].iloc[row - 2]!r} "
                             f"at line {row}")
         df[col] = values
-    if df["env_steps"].isna().any() or (df["env_steps"] < 0).any():
-        raise UserError(f"{path}: malformed metrics file: env_steps must be present and >= 0 on every row")
+    steps = df["env_steps"].to_numpy(dtype=float)
+    if not (np.isfinite(steps) & (steps >= 0)).all():
+        raise UserError(f"{path}: malformed metrics file: env_steps must be present, finite and >= 0 on every row")
     sr = df["success_rate"].dropna()
     if ((sr < 0) | (sr > 1)).any():
         raise UserError(f"{path}: malformed metrics file: success_rate outside [0, 1]")
@@ -237,7 +244,7 @@ def _read_json(path: Path) -> tuple[dict[str, Any] | None, str]:
     except OSError as exc:
         return None, f"unreadable ({exc.strerror or exc})"
     try:
-        obj = json.loads(text)
+        obj = loads_json(text)
     except (ValueError, UnicodeDecodeError) as exc:
         return None, f"not valid JSON ({str(exc).splitlines()[0][:80]})"
     if not isinstance(obj, dict):
@@ -295,6 +302,36 @@ def _summary_mismatch(df, summary: dict[str, Any]) -> str:
     return ""
 
 
+def _positive_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v > 0
+
+
+def overshoot_allowance(config: dict[str, Any], eval_every: int) -> int:
+    """How far past its budget a complete run may have trained: one rollout of its method (``n_steps`` times
+    ``n_envs``, 1 if absent, from config.json's ``method_config``, where the method has them: PPO trains
+    in whole rollouts) or one evaluation interval, whichever is larger."""
+    method = config.get("method_config")
+    rollout = 0
+    if isinstance(method, dict) and _positive_int(method.get("n_steps")):
+        envs = method.get("n_envs")
+        rollout = method["n_steps"] * (envs if _positive_int(envs) else 1)
+    return max(rollout, eval_every)
+
+
+def _over_budget(df, config: dict[str, Any], expect: dict[str, Any]) -> str:
+    """Why a run trained too long for its budget (the spec's, else its config's), "" if it did not."""
+    budget = expect.get("env_steps", config.get("env_steps"))
+    every = expect.get("eval_every", config.get("eval_every"))
+    if not _positive_int(budget):
+        return ""
+    allowance = overshoot_allowance(config, every if _positive_int(every) else 0)
+    last = float(df["env_steps"].iloc[-1])  # finite: read_metrics refuses anything else
+    if last <= budget + allowance:
+        return ""
+    return (f"last evaluation at {int(last)} env steps, past the budget of {budget} by more than one rollout "
+            f"or evaluation interval ({allowance}): not a run of this budget")
+
+
 def load_run(results_dir: Path, task: str, label: str, seed: int,
              expect: dict[str, Any] | None = None) -> Run:
     """What is on disk for one trial of the spec (see the module docstring for the four statuses).
@@ -307,7 +344,7 @@ def load_run(results_dir: Path, task: str, label: str, seed: int,
     path = Path(results_dir) / rel
     run = Run(task, label, seed, rel, "missing")
     if not path.is_dir():
-        run.reason = "no run directory"
+        run.reason = NO_RUN_DIR
         return run
 
     def damaged(reason: str) -> Run:
@@ -347,7 +384,7 @@ def load_run(results_dir: Path, task: str, label: str, seed: int,
     last = df["success_rate"].dropna()
     if not len(last):
         return damaged("metrics.csv: malformed metrics file: no success_rate value")
-    mismatch = _summary_mismatch(df, summary)
+    mismatch = _summary_mismatch(df, summary) or _over_budget(df, config, expect or {})
     if mismatch:
         return damaged(f"metrics.csv: {mismatch}")
     run.status = "complete"
@@ -395,6 +432,6 @@ def extra_run_dirs(results_dir: Path, info: SweepInfo) -> list[str]:
     return found
 
 
-__all__ = ["MEANINGFUL_COLUMN", "PROTOCOL_CONFIG_KEYS", "PROTOCOL_VERSIONS", "Run", "SweepInfo", "align",
-           "evaluation_grid", "extra_run_dirs", "load_run", "load_runs", "load_sweep_info", "read_metrics",
-           "spec_fields"]
+__all__ = ["MEANINGFUL_COLUMN", "NO_RUN_DIR", "PROTOCOL_CONFIG_KEYS", "PROTOCOL_VERSIONS", "Run", "SweepInfo",
+           "align", "evaluation_grid", "extra_run_dirs", "load_run", "load_runs", "load_sweep_info",
+           "overshoot_allowance", "read_metrics", "spec_fields"]

@@ -26,7 +26,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from reskill_bench.analysis.curves import Run, SweepInfo, extra_run_dirs, load_runs, load_sweep_info
+from reskill_bench.analysis.curves import (NO_RUN_DIR, Run, SweepInfo, extra_run_dirs, load_runs,
+                                           load_sweep_info)
 from reskill_bench.errors import UserError
 
 
@@ -78,6 +79,18 @@ def check_protocol(runs: Sequence[Run]) -> None:
                             f"runs measured differently are not compared")
 
 
+def check_has_runs(results_dir: Path, runs: Sequence[Run]) -> None:
+    """A results directory none of whose trials has a run directory is a mistake (the wrong directory, or a
+    sweep that never started), not a report of nothing but missing runs: a :class:`UserError`."""
+    if any(r.status != "missing" or r.reason != NO_RUN_DIR for r in runs):
+        return
+    root = Path(results_dir) / "runs"
+    where = ("no runs/ directory" if not root.is_dir()
+             else f"none of its {len(runs)} trials has a run directory in runs/")
+    raise UserError(f"{results_dir}: nothing to report: {where} (a sweep's results directory holds sweep.yaml "
+                    f"and runs/<task>/<method>/seed-<k>/)")
+
+
 def row_labels(sources: Sequence[Source]) -> list[dict[str, str]]:
     """For each directory, its spec label -> the report's row label (suffixed where another uses it)."""
     count: dict[str, int] = defaultdict(int)
@@ -110,12 +123,14 @@ def load_merged(dirs: Sequence[Path]) -> tuple[SweepInfo, list[Run], list[Source
     sources = load_sources(dirs)
     if len(sources) == 1:
         info, runs = load_runs(sources[0].path, sources[0].info)
+        check_has_runs(sources[0].path, runs)
         return info, runs, sources, {}, extra_run_dirs(sources[0].path, info)
     check_budgets(sources)
     labels = row_labels(sources)
     runs, extra, row_source = [], [], {}
     for s, lab in zip(sources, labels):
         _, own = load_runs(s.path, s.info)
+        check_has_runs(s.path, own)
         for r in own:
             r.source, r.label = str(s.path), lab[r.label]
         runs += own
@@ -125,5 +140,5 @@ def load_merged(dirs: Sequence[Path]) -> tuple[SweepInfo, list[Run], list[Source
     return merged_info(sources, labels), runs, sources, row_source, extra
 
 
-__all__ = ["Source", "check_budgets", "check_protocol", "load_merged", "load_sources", "merged_info",
+__all__ = ["Source", "check_budgets", "check_has_runs", "check_protocol", "load_merged", "load_sources", "merged_info",
            "row_labels"]

@@ -17,8 +17,10 @@ EXAMPLES = """examples:
   reskill-bench run --method my_pkg.methods:MyMethod --task fetch-slippery-push   # a plugin by path
 
 Restarting a killed run with the same arguments resumes it from its last checkpoint; a completed run is
-not run again. --artifacts small builds tiny datasets and skill models so a fresh clone runs the chain in
-minutes (results from it are for checking the pipeline, not for tables).
+not run again. One run at a time holds a run directory (its .run.lock): a second run on the same --out
+refuses with one line naming the first (docs/runs.md). --artifacts small builds tiny datasets and skill
+models so a fresh clone runs the chain in minutes (results from it are for checking the pipeline, not for
+tables).
 """
 
 

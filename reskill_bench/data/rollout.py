@@ -11,9 +11,7 @@ from __future__ import annotations
 
 import io
 import math
-import os
 import signal
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -89,21 +87,14 @@ def chunk_path(partial: Path, c: int) -> Path:
 
 
 def worker_init(parent_pid: int) -> None:
-    # Ctrl-C reaches the whole process group: let the parent handle it (and stop the pool) alone.
+    """A collection worker's set-up: Ctrl-C reaches the whole process group, so the parent alone handles it
+    (and stops the pool); and the worker ends with the collector, even a ``kill -9``'d one
+    (:func:`reskill_bench.procs.die_with_parent`: the workers are the fork server's children, and the fork
+    server exits as soon as the collector does)."""
+    from reskill_bench.procs import die_with_parent
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-    def watch_parent() -> None:
-        # If the parent is killed (kill -9 runs no cleanup), exit instead of idling forever as an orphan.
-        while True:
-            time.sleep(1.0)
-            try:
-                os.kill(parent_pid, 0)
-            except ProcessLookupError:
-                os._exit(1)
-            except PermissionError:
-                pass
-
-    threading.Thread(target=watch_parent, daemon=True).start()
+    die_with_parent(parent_pid)
 
 
 def run_chunk(job: tuple[dict, str, int, int]) -> tuple[int, int, float]:

@@ -1,12 +1,17 @@
 """Running a sweep on Ray: artifacts first (each built once), then the trials, resumably.
 
-Local by default (an embedded Ray started for the sweep and stopped after it); ``address`` runs on an
-existing cluster (``ray start --head``). On several nodes the results directory and the artifact cache
-(``$RESKILL_BENCH_CACHE``) must be on storage every node sees: workers write there directly.
+Local by default (an embedded Ray started for the sweep and stopped after it, with a
+:mod:`~reskill_bench.sweep.reaper` that ends its processes when the driver ends, even by ``kill -9``);
+``address`` runs on an existing cluster (``ray start --head``), which is left alone. On several nodes the
+results directory and the artifact cache (``$RESKILL_BENCH_CACHE``) must be on storage every node sees:
+workers write there directly.
 
-One sweep at a time holds a results directory (``<out>/.sweep.lock``, see :mod:`reskill_bench.sweep.lock`):
-a second sweep on it refuses. A ``resources.cpus_per_trial`` larger than the cluster's CPUs is refused
-before any trial is submitted (Ray would otherwise wait for ever for a node that large).
+One sweep at a time holds a results directory (``<out>/.sweep.lock``, see :mod:`reskill_bench.lock`): a
+second sweep on it refuses. Each trial holds its run directory's ``.run.lock`` as any run does; the
+attempts of one trial pass it on (even from node to node), and a trial whose run directory another live
+process holds (a ``reskill-bench run`` on it) is reported failed without being retried or written to. A
+``resources.cpus_per_trial`` larger than the cluster's CPUs is refused before any trial is submitted (Ray
+would otherwise wait for ever for a node that large).
 
 What a re-run does, trial by trial: a complete trial whose config hash is unchanged is skipped; one whose
 config changed, or that was trained on an artifact the current code would build differently (a BC policy
@@ -35,7 +40,7 @@ from reskill_bench.errors import UserError
 from reskill_bench.io import atomic_write_json, atomic_write_text, read_json
 from reskill_bench.methods import ArtifactSpec
 from reskill_bench.runner import RunDir, default_cache_dir
-from reskill_bench.sweep.lock import sweep_lock
+from reskill_bench.lock import LockHeld, owner_token, sweep_lock
 from reskill_bench.sweep.spec import SweepSpec, Trial, expand, trial_artifacts
 
 
@@ -205,7 +210,8 @@ def _build_artifact(spec: ArtifactSpec, cache_dir: str) -> str:
     return str(resolve_artifacts({"a": spec}, ArtifactStore(Path(cache_dir)))["a"])
 
 
-def _run_trial(config_json: str, run_dir: str, cache_dir: str, threads: int) -> dict[str, Any]:
+def _run_trial(config_json: str, run_dir: str, cache_dir: str, threads: int,
+               lock_owner: str | None = None) -> dict[str, Any]:
     os.environ["RESKILL_BENCH_CACHE"] = cache_dir
     os.environ["OMP_NUM_THREADS"] = str(threads)
     from reskill_bench.runner import TrialConfig, run_trial
@@ -214,7 +220,8 @@ def _run_trial(config_json: str, run_dir: str, cache_dir: str, threads: int) -> 
     Path(run_dir).mkdir(parents=True, exist_ok=True)
     atomic_write_text(Path(run_dir) / ".worker.pid", f"{os.getpid()}\n")
     trial = TrialConfig.model_validate_json(config_json)
-    return run_trial(trial, run_dir, store=ArtifactStore(Path(cache_dir)), progress=False, torch_threads=threads)
+    return run_trial(trial, run_dir, store=ArtifactStore(Path(cache_dir)), progress=False, torch_threads=threads,
+                     lock_owner=lock_owner)
 
 
 # -------------------------------------------------------------------------------------------------
@@ -233,6 +240,19 @@ def _start_ray(address: str | None, threads: int):
     else:
         ray.init(num_cpus=os.cpu_count() or 1, **kwargs)
     return ray, True
+
+
+def _start_reaper(ray):
+    """A :mod:`~reskill_bench.sweep.reaper` for the local Ray this driver started: it ends that Ray's
+    processes when the driver ends, however it ends. Best effort: None where it cannot start."""
+    from reskill_bench.sweep import reaper
+
+    try:
+        context = ray.get_runtime_context()
+        return reaper.start(os.path.join(context.get_temp_dir(), context.get_session_name()),
+                            context.get_node_id())
+    except Exception:  # noqa: BLE001  (without it the sweep runs as well; only a kill -9 leaves debris)
+        return None
 
 
 def _ray_running() -> bool:
@@ -265,12 +285,13 @@ def run_sweep(spec: SweepSpec, out_dir: str | os.PathLike, *, address: str | Non
     if address is None and not _ray_running():  # the local Ray this sweep starts gets every core
         check_cpus(spec.resources.cpus_per_trial, os.cpu_count() or 1, "this machine")
     out_dir.mkdir(parents=True, exist_ok=True)
-    with sweep_lock(out_dir, log):
-        return _run_locked(spec, trials, out_dir, cache, address, parallel, progress, spec_text, log, tqdm)
+    with sweep_lock(out_dir, log) as lock:
+        return _run_locked(spec, trials, out_dir, cache, address, parallel, progress, spec_text, log, tqdm,
+                           owner_token(lock))
 
 
 def _run_locked(spec, trials, out_dir: Path, cache: Path, address, parallel, progress, spec_text, log,
-                tqdm) -> SweepResult:
+                tqdm, owner: str | None = None) -> SweepResult:
     from reskill_bench.store import ArtifactStore
 
     groups = classify(trials, out_dir)
@@ -291,19 +312,24 @@ def _run_locked(spec, trials, out_dir: Path, cache: Path, address, parallel, pro
 
     threads = spec.resources.cpus_per_trial
     ray, started = _start_ray(address, threads)
+    reaper_proc = _start_reaper(ray) if started and address in (None, "", "local") else None  # a Ray of ours
     try:
         check_cpus(threads, float(ray.cluster_resources().get("CPU", 0)), "the Ray cluster")
         store = ArtifactStore(cache)
         import_shipped(out_dir, store, log)
         failed_artifacts = _build_artifacts(ray, pending, store, cache, result, log)
         _run_trials(ray, spec, pending, out_dir, cache, parallel, threads, result, failed_artifacts, progress,
-                    log, tqdm)
+                    log, tqdm, owner)
     except KeyboardInterrupt:
         log("interrupted: running trials stopped; completed trials are kept, the rest resume on the next run")
         raise
     finally:
         if started:
             ray.shutdown()
+        if reaper_proc is not None:
+            from reskill_bench.sweep import reaper
+
+            reaper.stop(reaper_proc)
     return result
 
 
@@ -349,7 +375,7 @@ def _build_artifacts(ray, trials, store, cache: Path, result: SweepResult, log) 
 
 
 def _run_trials(ray, spec, pending, out_dir, cache, parallel, threads, result, failed_artifacts, progress, log,
-                tqdm) -> None:
+                tqdm, owner: str | None = None) -> None:
     cluster_cpus = int(ray.cluster_resources().get("CPU", 1))
     limit = max(1, cluster_cpus // threads)  # one trial per `cpus_per_trial` CPUs
     if parallel:
@@ -370,7 +396,7 @@ def _run_trials(ray, spec, pending, out_dir, cache, parallel, threads, result, f
     def submit(t: Trial) -> None:
         attempts[str(t.run_path)] = attempts.get(str(t.run_path), 0) + 1
         ref = remote.options(num_cpus=threads).remote(t.config.model_dump_json(), str(out_dir / t.run_path),
-                                                      str(cache), threads)
+                                                      str(cache), threads, owner)
         running[ref] = t
 
     def status() -> None:
@@ -390,7 +416,12 @@ def _run_trials(ray, spec, pending, out_dir, cache, parallel, threads, result, f
                 result.completed.append(key)
                 bar.update(1)
             except Exception as exc:  # noqa: BLE001  (trial errors and dead workers alike)
-                if attempts[key] <= spec.resources.max_retries:
+                held = _lock_held(exc)
+                if held is not None:  # another process trains it: its files are that process's
+                    result.failed[key] = str(held)[:300]
+                    log(f"{key}: not run: {held}")
+                    bar.update(1)
+                elif attempts[key] <= spec.resources.max_retries:
                     log(f"{key}: attempt {attempts[key]} failed ({_error_line(exc)}); retrying from its checkpoint")
                     queue.insert(0, t)
                 else:
@@ -406,6 +437,13 @@ def _run_trials(ray, spec, pending, out_dir, cache, parallel, threads, result, f
         raise
     finally:
         bar.close()
+
+
+def _lock_held(exc: BaseException) -> LockHeld | None:
+    """The refusal, when a trial failed because another live process holds its run directory (Ray raises
+    the worker's exception wrapped in a RayTaskError and keeps the original as ``cause``); else None."""
+    cause = getattr(exc, "cause", exc)
+    return cause if isinstance(cause, LockHeld) else exc if isinstance(exc, LockHeld) else None
 
 
 def _record_failure(run_dir: Path, t: Trial, message: str, attempts: int, exc: BaseException | None = None):
