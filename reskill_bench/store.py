@@ -322,6 +322,27 @@ class ArtifactStore:
                 for d in reversed(made):  # a refusal leaves no new empty <kind>/ (or root) behind
                     _rmdir_quiet(d)
 
+    def clean_partial(self, kind: str | None = None, older_than_s: float = 0.0) -> list[Path]:
+        """Remove leftover temporary build directories (of dead builds) and manifest-less debris.
+
+        Only directories whose builder process is gone (or that are older than ``older_than_s`` when the
+        pid cannot be checked) are removed; returns what was removed.
+        """
+        kinds = [kind] if kind else [p.name for p in self.root.iterdir() if p.is_dir()] if self.root.is_dir() else []
+        removed = []
+        for k in kinds:
+            d = self.root / k
+            if not d.is_dir():
+                continue
+            for p in d.iterdir():
+                if p.name.startswith(".") and ".tmp-" in p.name:
+                    pid = _tmp_pid(p.name)
+                    alive = pid is not None and pid_alive(pid)
+                    if not alive and time.time() - p.stat().st_mtime >= older_than_s:
+                        shutil.rmtree(p, ignore_errors=True)
+                        removed.append(p)
+        return removed
+
 
 def _archived_files(src: Path) -> dict[str, Path]:
     """The files of the artifact at ``src`` an archive holds (relative path -> file): all but the manifest
