@@ -44,9 +44,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-from stable_baselines3 import PPO, SAC
+from stable_baselines3 import PPO
 from torch import nn
 
+from reskill_bench.baselines import sac_backend
 from reskill_bench.baselines.sb3 import SB3PPOConfig, SB3SACConfig, SB3Agent
 from reskill_bench.errors import UserError, close_matches, unknown_name
 from reskill_bench.methods import ArtifactSettings, ArtifactSpec, Method
@@ -208,18 +209,15 @@ class SkillStateObs(gym.ObservationWrapper):
         return self.env.unwrapped.skill_state(obs).astype(np.float32)
 
 
-class _BCWarmupSAC(SAC):
-    """SAC whose warm-up actions come from the (BC-initialised) policy, not from uniform random actions."""
-
-    def _sample_action(self, learning_starts, action_noise=None, n_envs=1):
-        return super()._sample_action(0, action_noise, n_envs)
-
-
 def load_into_sb3(model, policy: BCPolicy, rl: str, log_std_init: float) -> None:
-    """Copy the BC weights into the SB3 actor (same layout: trunk -> latent layers, head -> mean layer)."""
+    """Copy the BC weights into the SB3 (or SBX) actor (same layout: trunk -> latent layers, head -> mean)."""
     trunk = {k.split(".", 1)[1]: v for k, v in policy.state_dict().items() if k.startswith("trunk.")}
     head = {k.split(".", 1)[1]: v for k, v in policy.state_dict().items() if k.startswith("head.")}
-    if rl == "sac":
+    if rl == "sac" and sac_backend.is_sbx(model):
+        linears = [m for m in policy.trunk if isinstance(m, torch.nn.Linear)]
+        sac_backend.load_actor_mlp(model, [(m.weight.detach(), m.bias.detach()) for m in linears],
+                                   (policy.head.weight.detach(), policy.head.bias.detach()), log_std_init)
+    elif rl == "sac":
         model.actor.latent_pi.load_state_dict(trunk)
         model.actor.mu.load_state_dict(head)
         with torch.no_grad():
@@ -298,6 +296,11 @@ class BCFinetune(Method):
         rl_over["net_arch"] = list(settings.net_arch)
         return BCFinetuneConfig(method=settings, rl_config=validate_settings(self.name, rl_cls, rl_over))
 
+    def check_config(self, config: BCFinetuneConfig, task=None) -> None:
+        super().check_config(config, task)
+        if isinstance(config.rl_config, SB3SACConfig):
+            sac_backend.check_backend(self.name, config.rl_config.backend)
+
     @staticmethod
     def bc_config(config: BCFinetuneConfig, settings: ArtifactSettings) -> BCConfig:
         m = config.method
@@ -327,8 +330,9 @@ class BCFinetune(Method):
         kw = asdict(config.rl_config)
         arch = kw.pop("net_arch")
         if rl == "sac":
-            model = _BCWarmupSAC("MlpPolicy", env, seed=seed, device="cpu", verbose=0,
-                                 policy_kwargs={"net_arch": arch}, **kw)
+            # warm-up from the cloned policy, not uniform random actions
+            model = sac_backend.build_sac(config.rl_config.backend, "MlpPolicy", env, seed, arch,
+                                          config.rl_config.sac_kwargs(), warmup_from_policy=True)
         else:
             model = PPO("MlpPolicy", env, seed=seed, device="cpu", verbose=0,
                         policy_kwargs={"net_arch": arch, "activation_fn": torch.nn.ReLU}, **kw)

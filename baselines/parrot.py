@@ -14,12 +14,12 @@ fit. So training targets are clipped to +-(1 - ``flow_edge``) before the atanh a
 N(0, ``flow_dither``^2) noise (dequantisation), which keeps the likelihood bounded; an executed action is
 then within 1e-3 of the bound, a difference the env does not see.
 
-Online: SAC (Stable-Baselines3) acts in the flow's noise space. Its bounded action u_sac in [-1, 1] maps to
-z = Phi^-1(margin + (1 - 2 margin) (u_sac + 1) / 2) with margin 0.05, i.e. z in [-1.645, 1.645], and the
-env executes f(z; s) (:class:`ParrotActions`, a gymnasium wrapper). SAC's uniform warm-up in u_sac is thus
-(nearly) sampling the prior. The policy sees observation ++ desired_goal like the flat SAC baseline; the flow
-sees the demonstration task's skill state. Checkpoints are the SB3 agent's (tensor-only, replay buffer
-kept; a resumed run restarts the current training episode).
+Online: SAC (Stable-Baselines3, or SBX with ``backend=sbx``) acts in the flow's noise space. Its bounded action
+u_sac in [-1, 1] maps to z = Phi^-1(margin + (1 - 2 margin) (u_sac + 1) / 2) with margin 0.05, i.e. z in [-1.645,
+1.645], and the env executes f(z; s) (:class:`ParrotActions`, a gymnasium wrapper). SAC's uniform warm-up in u_sac
+is thus (nearly) sampling the prior. The policy sees observation ++ desired_goal like the flat SAC baseline; the
+flow sees the demonstration task's skill state. Checkpoints are the SB3 agent's (tensor-only, replay buffer kept; a
+resumed run restarts the current training episode).
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ import zuko
 from torch import Tensor, nn
 from torch.nn import functional as F
 
+from reskill_bench.baselines import sac_backend
 from reskill_bench.baselines.sb3 import SB3SACConfig, SB3Agent, flat_obs
 from reskill_bench.errors import UserError
 from reskill_bench.io import atomic_torch_save, load_checkpoint
@@ -113,9 +114,6 @@ class ParrotConfig(SB3SACConfig):
                                 batch_size=self.flow_batch_size,
                                 epochs=self.flow_epochs if epochs is None else int(epochs),
                                 edge=self.flow_edge, dither=self.flow_dither)
-
-    def sac_kwargs(self) -> dict[str, Any]:
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(SB3SACConfig) if f.name != "net_arch"}
 
 
 # -------------------------------------------------------------------------------------------------
@@ -324,6 +322,10 @@ class Parrot(Method):
     config_class = ParrotConfig
     requires = ("dataset", FLOW_KIND)
 
+    def check_config(self, config: ParrotConfig, task=None) -> None:
+        super().check_config(config, task)
+        sac_backend.check_backend(self.name, config.backend)
+
     def artifacts(self, task, config: ParrotConfig, settings: ArtifactSettings) -> dict[str, ArtifactSpec]:
         from reskill_bench.data.collect import demonstration_dataset
 
@@ -334,13 +336,11 @@ class Parrot(Method):
         return {"dataset": dataset.recorded(), "parrot_flow": flow}
 
     def build_agent(self, task, config: ParrotConfig, seed, artifacts, env_fn) -> ParrotAgent:
-        from stable_baselines3 import SAC
-
         flow = load_flow(artifacts["parrot_flow"])
         if flow.state_dim != task.skill_state_dim or flow.action_dim != task.action_dim:
             raise UserError(f"PARROT flow has (state, action) dims ({flow.state_dim}, {flow.action_dim}), task "
                             f"{task.name} needs ({task.skill_state_dim}, {task.action_dim})")
         wrapper = ParrotActions(env_fn(), flow, config.noise_margin)
-        model = SAC("MlpPolicy", wrapper, seed=seed, device="cpu", verbose=0,
-                    policy_kwargs={"net_arch": list(config.net_arch)}, **config.sac_kwargs())
+        model = sac_backend.build_sac(config.backend, "MlpPolicy", wrapper, seed, config.net_arch,
+                                      config.sac_kwargs())
         return ParrotAgent(model, wrapper)

@@ -4,21 +4,24 @@ They learn from scratch on the downstream task, the "no skills" rows of the resu
 wraps an SB3 model behind the harness's agent interface; checkpoints hold state dicts and tensors only
 (loadable with ``torch.load(weights_only=True)``), never SB3's pickled zip. A resumed run restarts the
 current training episode (the env's mid-episode state is not checkpointed); SAC's replay buffer is kept.
+SAC's update can run on SBX instead (``backend=sbx``, :mod:`reskill_bench.baselines.sac_backend`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+import dataclasses
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch
-from stable_baselines3 import PPO, SAC
+from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger
 
+from reskill_bench.baselines import sac_backend
 from reskill_bench.methods import Method
 
 
@@ -88,6 +91,10 @@ class SB3Agent:
         return dict(self._stats)
 
     # -- checkpoints: tensors and plain containers only ---------------------------------------------
+    @property
+    def _sbx(self) -> bool:
+        return sac_backend.is_sbx(self.model)
+
     def _optimizers(self) -> dict[str, torch.optim.Optimizer]:
         if self.kind == "ppo":
             return {"policy": self.model.policy.optimizer}
@@ -96,35 +103,52 @@ class SB3Agent:
             opts["ent_coef"] = self.model.ent_coef_optimizer
         return opts
 
+    def _learner_state(self) -> dict[str, Any]:
+        """The networks, optimizers and entropy coefficient: torch state dicts, or SBX's trees as tensors."""
+        if self._sbx:
+            return {"sbx": sac_backend.sbx_state(self.model)}
+        state = {"policy": self.model.policy.state_dict(),
+                 "optimizers": {k: o.state_dict() for k, o in self._optimizers().items()}}
+        if self.kind != "ppo":
+            ent = self.model.log_ent_coef
+            state["log_ent_coef"] = ent.detach().clone() if ent is not None else None
+        return state
+
+    def _load_learner_state(self, state: dict[str, Any]) -> None:
+        if self._sbx != ("sbx" in state):
+            raise ValueError(f"checkpoint was written by the {'sbx' if 'sbx' in state else 'sb3'} SAC backend, "
+                             f"this trial runs {'sbx' if self._sbx else 'sb3'}")
+        if self._sbx:
+            sac_backend.load_sbx_state(self.model, state["sbx"])
+            return
+        self.model.policy.load_state_dict(state["policy"])
+        for k, o in self._optimizers().items():
+            o.load_state_dict(state["optimizers"][k])
+        if self.kind != "ppo" and state.get("log_ent_coef") is not None:
+            with torch.no_grad():
+                self.model.log_ent_coef.copy_(state["log_ent_coef"])
+
     def state_dict(self) -> dict[str, Any]:
         state = {
-            "policy": self.model.policy.state_dict(),
-            "optimizers": {k: o.state_dict() for k, o in self._optimizers().items()},
+            **self._learner_state(),
             "num_timesteps": self.model.num_timesteps, "n_updates": self.model._n_updates,
             "episode_num": self.model._episode_num, "rng": _rng_state(),
         }
         if self.kind == "sac":
             buf = self.model.replay_buffer
             n = buf.buffer_size if buf.full else buf.pos
-            ent = self.model.log_ent_coef
-            state["log_ent_coef"] = ent.detach().clone() if ent is not None else None
             state["buffer"] = {"pos": buf.pos, "full": buf.full, **{
                 k: torch.from_numpy(np.ascontiguousarray(getattr(buf, k)[:n])) for k in
                 ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")}}
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.model.policy.load_state_dict(state["policy"])
-        for k, o in self._optimizers().items():
-            o.load_state_dict(state["optimizers"][k])
+        self._load_learner_state(state)
         self.model.num_timesteps = int(state["num_timesteps"])
         self.model._n_updates = int(state["n_updates"])
         self.model._episode_num = int(state["episode_num"])
         torch.set_rng_state(state["rng"]["torch"])
         if self.kind == "sac":
-            if state["log_ent_coef"] is not None:
-                with torch.no_grad():
-                    self.model.log_ent_coef.copy_(state["log_ent_coef"])
             buf, saved = self.model.replay_buffer, state["buffer"]
             for k in ("observations", "next_observations", "actions", "rewards", "dones", "timeouts"):
                 arr = saved[k].numpy()
@@ -150,7 +174,10 @@ class SB3PPOConfig:
 
 @dataclass
 class SB3SACConfig:
-    """SB3 SAC; docs/methods.md's SAC values (batch 256, gamma 0.99, tau 5e-3, lr 3e-4, 2 critics)."""
+    """SB3 SAC; docs/methods.md's SAC values (batch 256, gamma 0.99, tau 5e-3, lr 3e-4, 2 critics).
+
+    ``backend``: which library runs it, ``sb3`` or ``sbx`` (:mod:`~reskill_bench.baselines.sac_backend`); left
+    out of the trial's identity at its default, so trials from before the setting keep their hashes."""
 
     learning_rate: float = 3e-4
     buffer_size: int = 1_000_000
@@ -161,6 +188,12 @@ class SB3SACConfig:
     train_freq: int = 1
     gradient_steps: int = 1
     net_arch: list[int] = field(default_factory=lambda: [256, 256])
+    backend: str = field(default="sb3", metadata={"hash": "omit-default"})
+
+    def sac_kwargs(self) -> dict[str, Any]:
+        """The SAC constructor's keyword arguments: every field of this class but the architecture and backend."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(SB3SACConfig)
+                if f.name not in ("net_arch", "backend")}
 
 
 class SB3PPO(Method):
@@ -186,14 +219,17 @@ class SB3PPO(Method):
 
 class SB3SAC(Method):
     name = "sac"
-    description = "SAC from scratch on atomic actions (Stable-Baselines3), obs = observation ++ goal"
+    description = ("SAC from scratch on atomic actions (Stable-Baselines3; SBX with backend=sbx), "
+                   "obs = observation ++ goal")
     config_class = SB3SACConfig
 
+    def check_config(self, config: SB3SACConfig, task=None) -> None:
+        super().check_config(config, task)
+        sac_backend.check_backend(self.name, config.backend)
+
     def build_agent(self, task, config: SB3SACConfig, seed, artifacts, env_fn):
-        kw = asdict(config)
-        arch = kw.pop("net_arch")
-        model = SAC("MlpPolicy", FlatGoalObs(env_fn()), seed=seed, device="cpu", verbose=0,
-                    policy_kwargs={"net_arch": arch}, **kw)
+        model = sac_backend.build_sac(config.backend, "MlpPolicy", FlatGoalObs(env_fn()), seed,
+                                      config.net_arch, config.sac_kwargs())
         return SB3Agent(model, "sac")
 
 
@@ -221,8 +257,6 @@ class HERAgent(SB3Agent):
         buf = self.model.replay_buffer
         n = buf.buffer_size if buf.full else buf.pos
         t = lambda a: torch.from_numpy(np.ascontiguousarray(a[:n]))  # noqa: E731
-        ent = self.model.log_ent_coef
-        state["log_ent_coef"] = ent.detach().clone() if ent is not None else None
         state["her_buffer"] = {
             "pos": buf.pos, "full": buf.full, "current_ep_start": torch.from_numpy(buf._current_ep_start.copy()),
             "observations": {k: t(v) for k, v in buf.observations.items()},
@@ -235,9 +269,6 @@ class HERAgent(SB3Agent):
         if "her_buffer" not in state:
             raise ValueError("checkpoint has no HER replay buffer: it was not written by the sac-her method")
         super().load_state_dict(state)
-        if state["log_ent_coef"] is not None:
-            with torch.no_grad():
-                self.model.log_ent_coef.copy_(state["log_ent_coef"])
         buf, saved = self.model.replay_buffer, state["her_buffer"]
         for key in ("observations", "next_observations"):
             for k, v in saved[key].items():
@@ -272,6 +303,7 @@ class SB3SACHER(Method):
         from reskill_bench.errors import unknown_name
 
         super().check_config(config, task)
+        sac_backend.check_backend(self.name, config.backend)
         if config.goal_selection_strategy not in ("future", "final", "episode"):
             raise unknown_name("goal_selection_strategy", config.goal_selection_strategy,
                                ("future", "final", "episode"))
@@ -285,17 +317,14 @@ class SB3SACHER(Method):
         from stable_baselines3 import HerReplayBuffer
 
         self.check_config(config)
-        kw = asdict(config)
-        arch = kw.pop("net_arch")
-        her = {"n_sampled_goal": kw.pop("n_sampled_goal"),
-               "goal_selection_strategy": kw.pop("goal_selection_strategy")}
+        her = {"n_sampled_goal": config.n_sampled_goal, "goal_selection_strategy": config.goal_selection_strategy}
         env = env_fn()
         # HER relabels through env.compute_reward(achieved, desired, info) (vectorised in every task) and
         # only needs the goal keys; extra dict keys a task might add are dropped.
         keys = ("observation", "achieved_goal", "desired_goal")
         if set(env.observation_space.spaces) != set(keys):
             env = gym.wrappers.FilterObservation(env, list(keys))
-        model = SAC("MultiInputPolicy", env, seed=seed, device="cpu", verbose=0,
-                    replay_buffer_class=HerReplayBuffer, replay_buffer_kwargs=her,
-                    policy_kwargs={"net_arch": arch}, **kw)
+        model = sac_backend.build_sac(config.backend, "MultiInputPolicy", env, seed, config.net_arch,
+                                      config.sac_kwargs(), replay_buffer_class=HerReplayBuffer,
+                                      replay_buffer_kwargs=her)
         return HERAgent(model, "sac-her")

@@ -39,6 +39,10 @@ says something about the method and not about a broken implementation:
     python benchmarks/ladder.py                # only read what is in results/ladder/ and write the file
 
 Sweeps resume: complete trials are skipped, so a rung can be run in pieces across sessions.
+
+Rungs 5, 9 and 11 are measured again on the SAC-based methods' SBX backend (``sweeps/ladder-sbx-*.yaml``,
+``--run 5,9,11 --sbx``; docs/performance.md): each rung's ``sbx`` entry, with whether it lies within the SB3
+figure's CI. The rung's own verdict stays SB3's.
 """
 
 from __future__ import annotations
@@ -59,6 +63,8 @@ SWEEPS = {2: "ladder-control", 3: "ladder-slippery", 4: "ladder-meaningful", 5: 
           12: "ladder-scripted"}
 #: sweeps a rung reads besides its own, for a second figure (rung 5's has a target of its own, rung 6's none)
 EXTRA_SWEEPS = {5: "ladder-sac-reach", 6: "ladder-reach-dense"}
+#: the SBX backend's sweeps (backend=sbx, docs/performance.md): each rung's figure again, on the other backend
+SBX_SWEEPS = {5: ("ladder-sbx-push", "ladder-sbx-reach"), 9: ("ladder-sbx-parrot",), 11: ("ladder-sbx-bc",)}
 FIDELITY_TARGET = 0.85
 
 
@@ -226,10 +232,30 @@ def _second_figure(sweep: str, method: str, task: str, steps: int, target: float
     return figure
 
 
+def _beside(figure: dict[str, Any], ci) -> dict[str, Any]:
+    """An SBX figure, with whether it lies within the SB3 figure's CI (None while either is unmeasured)."""
+    m = figure["measured"]
+    ok = None if ci is None or any(np.isnan(c) for c in ci) or np.isnan(m) else bool(ci[0] <= m <= ci[1])
+    return {**figure, "backend": "sbx", "within_sb3_ci": ok}
+
+
 def rung_sac() -> dict[str, Any]:
     rung = rung_final(5, "sac-her", "fetch-push-stock", 0.8, 1_000_000,
                       "published SB3 + HER results solve FetchPush in about 1M env steps")
     rung["reach_task"] = _second_figure(EXTRA_SWEEPS[5], "sac-her", "fetch-reach-stock", 20_000, target=0.9)
+    push, reach = SBX_SWEEPS[5]
+    rung["sbx"] = _beside(_second_figure(push, "sac-her-sbx", "fetch-push-stock", 1_000_000, target=0.8),
+                          rung["ci"])
+    rung["reach_task_sbx"] = _beside(_second_figure(reach, "sac-her-sbx", "fetch-reach-stock", 20_000, target=0.9),
+                                     rung["reach_task"]["ci"])
+    return rung
+
+
+def rung_parrot() -> dict[str, Any]:
+    rung = rung_final(9, "parrot", "fetch-push-control", 0.5, 300_000,
+                      "no shift from the demonstrations: the behavioural prior alone can solve it")
+    rung["sbx"] = _beside(_second_figure(SBX_SWEEPS[9][0], "parrot-sbx", "fetch-push-control", 300_000,
+                                         target=0.5), rung["ci"])
     return rung
 
 
@@ -273,7 +299,13 @@ def rung_bc_slippery() -> dict[str, Any]:
     scratch = _step0(runs, "sac-her", "fetch-slippery-push")
     m, ci = _iqm_ci(vals)
     s0, _ = _iqm_ci(scratch)
+    _, sbx_runs = _runs(SBX_SWEEPS[11][0])
+    sbx = _step0(sbx_runs, "bc-finetune-sbx", "fetch-slippery-push")
+    sbx_m, sbx_ci = _iqm_ci(sbx)
+    sbx_figure = _beside({"task": "fetch-slippery-push", "measured": sbx_m, "ci": sbx_ci, "per_seed": sbx.tolist(),
+                          "env_steps": 0, "sweep": f"sweeps/{SBX_SWEEPS[11][0]}.yaml"}, ci)
     return {"rung": 11, "name": "bc-finetune at step 0 on the shifted task, against scratch SAC at step 0",
+            "sbx": sbx_figure,
             "method": "bc-finetune (step 0)", "task": "fetch-slippery-push",
             "target": ">= 0.2 and >= 2 x scratch SAC's step-0 success", "measured": m, "ci": ci,
             "seeds": int(len(vals)), "env_steps": 0, "statistic": "step-0 success IQM over seeds",
@@ -311,8 +343,7 @@ def baseline_rungs() -> list[dict[str, Any]]:
         rung_hac(),
         rung_final(8, "spirl", "fetch-push-control", 0.5, 300_000,
                    "no shift from the demonstrations: skills alone can solve it (rung 2)"),
-        rung_final(9, "parrot", "fetch-push-control", 0.5, 300_000,
-                   "no shift from the demonstrations: the behavioural prior alone can solve it"),
+        rung_parrot(),
         rung_bc_alone(),
         rung_bc_slippery(),
         rung_scripted(),
@@ -334,8 +365,10 @@ def _figure_text(measured) -> str:
     return "not measured" if measured is None or np.isnan(measured) else f"{measured:.3f}"
 
 
-def run_sweeps(rungs: list[int]) -> None:
+def run_sweeps(rungs: list[int], sbx: bool = False) -> None:
     names = [n for k in rungs for n in (SWEEPS[k], EXTRA_SWEEPS.get(k)) if n]
+    if sbx:  # the SBX backend's sweeps only: its extra may not be installed
+        names = [n for k in rungs for n in SBX_SWEEPS.get(k, ())]
     for name in dict.fromkeys(names):  # each sweep once, in rung order
         cmd = [sys.executable, "-m", "reskill_bench.cli", "sweep", str(ROOT / "sweeps" / f"{name}.yaml"),
                "--out", str(LADDER / name)]
@@ -346,6 +379,8 @@ def run_sweeps(rungs: list[int]) -> None:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--run", default="", help="comma-separated rungs (2-12) whose sweeps to run or resume first")
+    p.add_argument("--sbx", action="store_true",
+                   help="with --run: run the SBX backend's sweeps of those rungs (5, 9, 11) instead of SB3's")
     p.add_argument("--out", default=str(LADDER / "ladder.json"))
     args = p.parse_args(argv)
     try:
@@ -356,7 +391,7 @@ def main(argv: list[str] | None = None) -> int:
     if any(k not in SWEEPS for k in rungs):
         print(f"--run: rungs with sweeps are {', '.join(map(str, SWEEPS))}", file=sys.stderr)
         return 2
-    run_sweeps(rungs)
+    run_sweeps(rungs, args.sbx)
     from reskill_bench.io import atomic_write_json
 
     ladder = [rung_fidelity(), rung_control(), rung_slippery(), rung_meaningful(), *baseline_rungs()]

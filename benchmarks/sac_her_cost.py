@@ -1,17 +1,27 @@
-"""What one ``sac-her`` env step costs, and what a trial of a given length therefore takes on this machine.
+"""What one ``sac-her`` env step costs, per SAC backend, side by side in one process.
 
     python benchmarks/sac_her_cost.py [--task fetch-push-stock] [--steps 1000000] [--updates 300] [--rounds 3]
+                                      [--backends sb3,sbx] [--cpu 0]
 
 Off-policy SAC makes one gradient update per env step (``train_freq=1``, ``gradient_steps=1``), so a trial's
 length is its env steps times (env step + action selection + one update of batch 256 through the actor, both
-critics and the target critics). The script builds the ``sac-her`` method exactly as a trial does, fills the
-replay buffer past ``learning_starts``, then alternates, for ``--rounds`` rounds, three measurements side by
-side: ``--updates`` raw env steps on random actions, ``--updates`` calls of the SB3 update alone, and
-``agent.learn(--updates)`` (the whole loop: act, step, store, update). It prints the medians in this process's
-CPU time (steadier than wall time on a shared machine), the update's share of the loop, and the projected
-single-core hours for ``--steps`` env steps against the 2.5 hours a process can count on here.
+critics and the target critics). For each backend the script builds ``sac-her``'s model exactly as a trial
+does (goal-dict observations, SB3's ``HerReplayBuffer`` with the method's relabelling settings, the same SAC
+hyperparameters), fills the replay buffer past ``learning_starts``, then alternates, for ``--rounds`` rounds,
+the measurements side by side: ``--updates`` raw env steps on random actions, ``--updates`` single-step
+updates (``model.train(1, batch)``, as the loop calls it: HER sampling included), and ``learn(--updates)``
+(the whole loop: act, step, store, update). It prints the medians in CPU ms per env step (process CPU time:
+steadier than wall time on a shared machine, and it counts every thread a backend starts), each backend's
+loop ratio to SB3's, and the projected single-core hours for ``--steps`` env steps.
 
-This is the measurement behind ladder rung 5's status: ``sac-her`` 2 x 1M env steps on ``fetch-push-stock``.
+The process pins itself to one core (``--cpu``; -1 leaves the affinity alone), because a sweep runs one
+trial per core: a backend that spreads one trial over both cores would only be faster by taking a core
+from the trial beside it.
+
+Backends: ``sb3`` (Stable-Baselines3's torch SAC, what every committed trial ran) and ``sbx`` (SBX, the JAX
+port of SB3 by SB3's maintainer: the same off-policy loop and replay buffers, a jitted update), measured only
+when installed: ``pip install -e ".[sbx]"`` (sbx-rl 0.28.0; with this project's numpy<2 pin pip resolves
+jax/jaxlib 0.7.1). docs/performance.md has the figures this machine gave and why no faster backend ships.
 """
 
 from __future__ import annotations
@@ -19,6 +29,7 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+import sys
 import time
 
 PROCESS_HOURS = 2.5  # what one process can count on in one session of these machines
@@ -30,6 +41,31 @@ def _cpu_ms_per(fn, n: int) -> float:
     return (time.process_time() - t) / n * 1e3
 
 
+def _sb3_model(task, config, seed):
+    from reskill_bench.methods import get_method
+
+    agent = get_method("sac-her").build_agent(task, config, seed, {}, task.make)
+    return agent.model
+
+
+def _sbx_model(task, config, seed):
+    """SBX's SAC with sac-her's buffer, relabelling and hyperparameters (the same kwargs the method passes)."""
+    import gymnasium as gym
+    import sbx
+    from stable_baselines3 import HerReplayBuffer
+
+    env = gym.wrappers.FilterObservation(task.make(), ["observation", "achieved_goal", "desired_goal"])
+    her = {"n_sampled_goal": config.n_sampled_goal, "goal_selection_strategy": config.goal_selection_strategy}
+    return sbx.SAC("MultiInputPolicy", env, seed=seed, verbose=0, replay_buffer_class=HerReplayBuffer,
+                   replay_buffer_kwargs=her, learning_rate=config.learning_rate, buffer_size=config.buffer_size,
+                   batch_size=config.batch_size, gamma=config.gamma, tau=config.tau,
+                   learning_starts=config.learning_starts, train_freq=config.train_freq,
+                   gradient_steps=config.gradient_steps, policy_kwargs={"net_arch": list(config.net_arch)})
+
+
+BUILDERS = {"sb3": _sb3_model, "sbx": _sbx_model}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", default="fetch-push-stock")
@@ -37,8 +73,12 @@ def main() -> None:
     p.add_argument("--updates", type=int, default=300, help="env steps / updates per measurement")
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--backends", default="sb3,sbx", help="comma-separated: sb3, sbx (skipped if not installed)")
+    p.add_argument("--cpu", type=int, default=0, help="core to pin this process to (-1: leave the affinity)")
     args = p.parse_args()
     os.environ.setdefault("OMP_NUM_THREADS", "1")  # before numpy/torch load their thread pools
+    if args.cpu >= 0 and hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {args.cpu})
 
     import numpy as np
     import torch
@@ -48,11 +88,18 @@ def main() -> None:
 
     torch.set_num_threads(1)  # as a sweep trial runs (cpus_per_trial: 1)
     task = get_task(args.task)
-    method = get_method("sac-her")
-    config = method.make_config({})
-    agent = method.build_agent(task, config, args.seed, {}, task.make)
-    agent.learn(config.learning_starts + task.horizon)  # random warm-up, then the first updates
-    model = agent.model
+    config = get_method("sac-her").make_config({})
+    models = {}
+    for name in args.backends.split(","):
+        if name not in BUILDERS:
+            sys.exit(f"unknown backend {name!r}: choose from {', '.join(BUILDERS)}")
+        try:
+            models[name] = BUILDERS[name](task, config, args.seed)
+        except ImportError as e:
+            print(f"{name}: not installed ({e.name}); pip install -e \".[sbx]\" to measure it", file=sys.stderr)
+            continue
+        models[name].learn(config.learning_starts + task.horizon)  # random warm-up, then the first updates
+        models[name].learn(args.updates, reset_num_timesteps=False)  # compile (sbx) outside the measurement
 
     env = task.make()
     env.reset(seed=args.seed)
@@ -64,22 +111,32 @@ def main() -> None:
             if term or trunc:
                 env.reset()
 
-    env_ms, upd_ms, loop_ms = [], [], []
-    for _ in range(args.rounds):
+    def updates(model) -> None:
+        for _ in range(args.updates):
+            model.train(gradient_steps=1, batch_size=config.batch_size)
+
+    env_ms: list[float] = []
+    upd_ms: dict[str, list[float]] = {k: [] for k in models}
+    loop_ms: dict[str, list[float]] = {k: [] for k in models}
+    for _ in range(args.rounds):  # interleaved, so a change in the machine's load hits every backend alike
         env_ms.append(_cpu_ms_per(raw_steps, args.updates))
-        upd_ms.append(_cpu_ms_per(lambda: model.train(gradient_steps=args.updates, batch_size=config.batch_size),
-                                  args.updates))
-        loop_ms.append(_cpu_ms_per(lambda: agent.learn(args.updates), args.updates))
-    env_m, upd_m, loop_m = (statistics.median(x) for x in (env_ms, upd_ms, loop_ms))
-    hours = loop_m * args.steps / 1e3 / 3600
-    print(f"sac-her on {args.task}, torch threads 1, batch {config.batch_size}, net {config.net_arch}, "
-          f"median of {args.rounds} rounds x {args.updates}, CPU ms per env step:")
-    print(f"  env step alone (random actions)   {env_m:7.2f}")
-    print(f"  SB3 SAC update alone              {upd_m:7.2f}")
-    print(f"  whole loop (agent.learn)          {loop_m:7.2f}   ({1e3 / loop_m:.0f} env steps/s of one core)")
-    print(f"  update's share of the loop        {upd_m / loop_m:7.2f}")
-    print(f"  {args.steps} env steps: {hours:.1f} core-hours, {hours / PROCESS_HOURS:.1f}x the "
-          f"{PROCESS_HOURS} h one process can count on")
+        for name, model in models.items():
+            upd_ms[name].append(_cpu_ms_per(lambda m=model: updates(m), args.updates))
+            loop_ms[name].append(_cpu_ms_per(lambda m=model: m.learn(args.updates, reset_num_timesteps=False),
+                                             args.updates))
+    med = statistics.median
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"sac-her on {args.task}, one core, batch {config.batch_size}, net {config.net_arch}, median of "
+          f"{args.rounds} rounds x {args.updates}, CPU ms per env step (load average {load:.2f}):")
+    print(f"  env step alone (random actions)   {med(env_ms):7.2f}")
+    ref = med(loop_ms["sb3"]) if "sb3" in models else None
+    for name in models:
+        u, lp = med(upd_ms[name]), med(loop_ms[name])
+        hours = lp * args.steps / 1e3 / 3600
+        ratio = f"   loop speed-up over sb3 {ref / lp:.2f}x" if ref is not None else ""
+        print(f"  {name:4s} update alone {u:7.2f}   whole loop {lp:7.2f} ({1e3 / lp:.0f} env steps/s){ratio}")
+        print(f"       {args.steps} env steps: {hours:.1f} core-hours, {hours / PROCESS_HOURS:.1f}x the "
+              f"{PROCESS_HOURS} h one process can count on")
 
 
 if __name__ == "__main__":

@@ -44,6 +44,7 @@ from reskill_bench.checks import EpisodesInt, SeedInt, StepsInt, bounded_int
 from reskill_bench.errors import UserError, first_line
 from reskill_bench.io import atomic_write_bytes, atomic_write_csv, atomic_write_json, atomic_write_text, read_json
 from reskill_bench.methods import ARTIFACT_PROFILES, ArtifactSettings, ArtifactSpec, Method, get_method
+from reskill_bench.settings import config_identity
 from reskill_bench.tasks import TaskSpec, get_task
 
 CheckpointInt = bounded_int(1, 10**6)
@@ -95,7 +96,7 @@ def resolve_config(trial: TrialConfig) -> tuple[TaskSpec, Method, Any, dict[str,
         "task": task.name, "method": trial.method, "method_class": f"{type(method).__module__}:{type(method).__name__}",
         "seed": trial.seed, "env_steps": trial.env_steps, "eval_every": trial.eval_every,
         "eval_episodes": trial.eval_episodes, "settings": dict(trial.settings),
-        "method_config": dataclasses.asdict(config) if dataclasses.is_dataclass(config) else config,
+        "method_config": config_identity(config),
         "artifacts": dataclasses.asdict(trial.artifact_settings()),
     }
     resolved["hash"] = content_hash(resolved)

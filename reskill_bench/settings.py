@@ -12,6 +12,7 @@ Two conveniences for values typed on a command line: a comma-separated string fi
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import typing
@@ -135,6 +136,27 @@ def validate_settings(method: str, config_class: type, values: Mapping[str, Any]
         err = exc.errors()[0]
         loc = ".".join(str(p) for p in err["loc"])
         raise UserError(f"method {method}: setting {loc}: {err['msg']}") from None
+
+
+def config_identity(config: Any) -> Any:
+    """A config as the nested dicts a trial's hash is taken over: ``dataclasses.asdict``, less every field
+    marked ``metadata={"hash": "omit-default"}`` that holds its default. A setting added later that way (a
+    SAC backend) leaves the hashes of trials from before it, which ran at its default, as they were."""
+    if not dataclasses.is_dataclass(config):
+        return config
+    out = {}
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        if f.metadata.get("hash") == "omit-default" and value == _default(f):
+            continue
+        out[f.name] = config_identity(value) if dataclasses.is_dataclass(value) else copy.deepcopy(value)
+    return out
+
+
+def _default(f: dataclasses.Field) -> Any:
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    return f.default_factory() if f.default_factory is not dataclasses.MISSING else dataclasses.MISSING
 
 
 def _as_values(config: Any) -> dict[str, Any]:
