@@ -31,7 +31,7 @@ import numpy as np
 from reskill_bench.errors import unknown_name
 
 __all__ = [
-    "Demonstrator", "SmoothNoise", "DEFAULT_NOISE", "VERSION", "DEMONSTRATORS", "get_demonstrator",
+    "Demonstrator", "SmoothNoise", "DEFAULT_NOISE", "VERSION", "DEMONSTRATORS", "get_demonstrator", "version",
     "list_demonstrators", "register_demonstrator",
 ]
 
@@ -39,7 +39,14 @@ __all__ = [
 #: keyed by it (2: Fetch pick-and-place backs off to a fixed height above the released block and holds still
 #: there; 3: Fetch push travels 8 cm above the block and rises smoothly, not by a bang-bang step, when caught
 #: low)
+#: A change to one controller may instead give that class a later ``version`` of its own (see below).
 VERSION = 3
+
+
+def version(names) -> int:
+    """The version a dataset made by the controllers ``names`` is keyed by: :data:`VERSION`, or a later one a
+    controller class declares as its own ``version`` (a change to one controller re-keys only its datasets)."""
+    return max([VERSION, *(getattr(DEMONSTRATORS[n], "version", VERSION) for n in names)])
 
 #: default exploration amplitude, in action units (1 = 5 cm of mocap displacement): the original's x 0.5
 DEFAULT_NOISE = 0.5

@@ -25,7 +25,7 @@ import pytest
 from reskill_bench.data.collect import episode_rng, run_episode
 from reskill_bench.tasks import get_task
 from reskill_bench.tasks.fetch import scene
-from reskill_bench.tasks.demonstrators import get_demonstrator
+from reskill_bench.tasks.fetch.demonstrators import GRIP, HOOK_POS, HookDemonstrator
 
 FIXTURE = os.path.join(os.path.dirname(__file__), "data", "hook_scenes.json")
 OBS_ATOL = 1e-9
@@ -130,13 +130,28 @@ def test_edited_model_equals_a_fresh_compile_of_the_episode(env):
     assert checked >= 5
 
 
+class HookAsRecorded(HookDemonstrator):
+    """The hook demonstrator as the fixture recorded it (before its version 4): its sweep drove the gripper to
+    put the hook, through its current pose in the hand, at rest height; version 4 holds the grasp height."""
+
+    def _control(self, o, goal):
+        before = self._phase
+        xyz, grip, gain = super()._control(o, goal)
+        if before == self._phase == "sweep":  # the sweep branch ran (a lost hook leaves it for approach)
+            hook_z_in_hand = o[HOOK_POS][2] - o[GRIP][2]
+            xyz[2] = np.clip(self.gain * (self._hook_rest_z - hook_z_in_hand - o[GRIP][2]), -0.5, 0.5)
+        return xyz, grip, gain
+
+
 def test_hook_demonstrator_episodes_match(env, recorded):
+    """The closed loop over 100 steps (grasp, lift, sweep) sees the same physics; run with the controller the
+    fixture was recorded with."""
     demos = recorded["demonstrator"]
     assert 0 < sum(d["success"] for d in demos) < len(demos)  # both outcomes occur: a real check
     for d in demos:
         env_seed, rng = episode_rng(0, d["index"])
         assert env_seed == d["env_seed"]
-        ep = run_episode(env, get_demonstrator("hook", noise=0.0), env_seed, rng)
+        ep = run_episode(env, HookAsRecorded(noise=0.0), env_seed, rng)
         assert (len(ep), bool(ep.success[-1]), bool(ep.success.any())) == (
             d["steps"], d["success"], d["ever_success"]), f"episode {d['index']}"
         np.testing.assert_allclose(ep.achieved_goal[-1], d["final_achieved"], rtol=0, atol=1e-6)

@@ -98,7 +98,7 @@ def dataset_params(task: str, episodes: int, seed: int = 0, noise: float | None 
         "task": task, "episodes": int(episodes), "seed": int(seed), "noise": noise,
         "episode_end": episode_end, "noise_period": noise_period,
         "demonstrators": list(spec.demonstrators), "min_steps": MIN_STEPS,
-        "recipe_version": RECIPE_VERSION, "demonstrator_version": demos.VERSION,
+        "recipe_version": RECIPE_VERSION, "demonstrator_version": demos.version(spec.demonstrators),
     }
 
 

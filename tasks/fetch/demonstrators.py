@@ -270,6 +270,9 @@ class HookDemonstrator(_ScriptedBase):
     """
 
     name = "hook"
+    #: its own dataset version (see ``tasks.demonstrators.version``): 4 holds the gripper at its grasp height
+    #: in the sweep (0.89 -> 0.96 of fetch-hook, noise-free)
+    version = 4
     phases = ("approach", "descend", "grasp", "lift", "reach", "lower", "sweep")
     first_phase = "approach"
     final_phases = ("sweep",)
@@ -349,7 +352,12 @@ class HookDemonstrator(_ScriptedBase):
         err = goal[:2] - block[:2]
         # +y: the shaft pushes the block; -y: the head's face drags it along by friction.
         target = np.array([hook[0] + np.clip(err[0], -0.04, 0.0), hook[1] + np.clip(err[1], -0.02, 0.02), rest_z])
-        return self._move(grip, target - offset, 0.5), CLOSE, 0.3
+        target -= offset
+        # Hold the gripper at its grasp height, not at "hook at rest" through the current offset: when the
+        # hook pitched in the grasp (head up) that pressed the fingertips into the table, whose drag pitched
+        # it further until the head rode over the block.
+        target[2] = rest_z - self._grip_to_hook[2]
+        return self._move(grip, target, 0.5), CLOSE, 0.3
 
 
 FETCH_DEMONSTRATORS: dict[str, Callable[..., Demonstrator]] = {
