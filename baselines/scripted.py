@@ -7,11 +7,12 @@ controller runs is the task's ``demonstrators`` entry (e.g. push on Slippery Pus
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from reskill_bench.errors import unknown_name
+from reskill_bench.errors import UserError, unknown_name
 from reskill_bench.methods import Method
 from reskill_bench.tasks.demonstrators import get_demonstrator, list_demonstrators
 
@@ -20,6 +21,9 @@ from reskill_bench.tasks.demonstrators import get_demonstrator, list_demonstrato
 class ScriptedConfig:
     controller: str = "auto"  # "auto": the task's first listed demonstrator
     noise: float = 0.0  # exploration noise amplitude; 0 = the noise-free controller
+    #: the controller's behaviour version (``tasks.demonstrators.version``), derived, not a setting: a changed
+    #: controller is a new trial. Versions up to 3 (before this field) are left out of the trial's identity.
+    controller_version: int = field(default=3, metadata={"hash": "omit-default"})
 
 
 class ScriptedAgent:
@@ -58,6 +62,17 @@ class Scripted(Method):
     description = "the demonstration controllers unchanged on the task (evaluation only)"
     config_class = ScriptedConfig
     evaluation_only = True
+
+    def make_config(self, overrides=None, task: str | None = None) -> ScriptedConfig:
+        if "controller_version" in (overrides or {}):
+            raise UserError(f"method {self.name}: controller_version is the controller's own, not a setting")
+        config = super().make_config(overrides, task)
+        if task is None:
+            return config
+        from reskill_bench.tasks import get_task
+        from reskill_bench.tasks.demonstrators import version
+
+        return dataclasses.replace(config, controller_version=version([self.controller(get_task(task), config)]))
 
     @staticmethod
     def controller(task, config: ScriptedConfig) -> str:

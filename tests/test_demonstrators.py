@@ -102,3 +102,24 @@ def test_hook_needs_the_hook_observation():
     demo.reset(np.random.default_rng(0))
     with pytest.raises(ValueError, match="40-d hook observation"):
         demo.act(obs)
+
+
+def test_a_changed_controller_re_keys_only_its_own_datasets_and_scripted_trials():
+    """The hook controller's version 4 changes the hook task's dataset key and scripted trial identity; the
+    block tasks' (whose controllers are unchanged) stay what their committed runs were recorded under."""
+    from reskill_bench.data.collect import dataset_params
+    from reskill_bench.runner import TrialConfig, resolve_config
+
+    assert dataset_params("fetch-hook", 10, 0)["demonstrator_version"] == 4
+    assert dataset_params("fetch-place-multigoal", 10, 0)["demonstrator_version"] == 3
+
+    def method_config(task):
+        *_, r = resolve_config(TrialConfig(task=task, method="scripted", env_steps=100, eval_every=100,
+                                           eval_episodes=1))
+        return r["method_config"]
+
+    assert method_config("fetch-complex-hook")["controller_version"] == 4
+    assert "controller_version" not in method_config("fetch-slippery-push")
+    with pytest.raises(UserError, match="controller_version"):
+        resolve_config(TrialConfig(task="fetch-hook", method="scripted", env_steps=100, eval_every=100,
+                                   eval_episodes=1, settings={"controller_version": 9}))
