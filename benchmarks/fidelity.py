@@ -9,9 +9,12 @@ skills come from it.
     python benchmarks/fidelity.py                               # default, small, released-recipe
     python benchmarks/fidelity.py --profiles small --episodes 20 --out /tmp/fidelity.json
 
-The file holds the default profile's entry at its top level (``command``, ``profile``, ``dataset_episodes``,
-``epochs``, ``train_minutes``, ``tasks``) and every other profile under ``profiles``. Re-running a profile
-replaces only its own entry.
+    python benchmarks/fidelity.py --demo-task fetch-hook --profiles default   # the hook skills
+
+The file holds the block skills' (``fetch-place-multigoal``) default profile entry at its top level
+(``command``, ``profile``, ``dataset_episodes``, ``epochs``, ``train_minutes``, ``tasks``) and every other
+profile under ``profiles``; another demonstration task's entries go under ``demo_tasks.<task>.<profile>``.
+Re-running a profile replaces only its own entry.
 """
 
 from __future__ import annotations
@@ -45,6 +48,8 @@ PROFILES = {
     "released-recipe": ("default", dict(RELEASED_RECIPE)),
 }
 THRESHOLD = 0.85  # the default profile's bar: oracle / demonstrator success on the demonstration task
+#: the demonstration task whose entries the file's top level holds (the others: under demo_tasks)
+TOP_LEVEL_TASK = "fetch-place-multigoal"
 
 
 def build_model(demo_task: str, profile: str, settings_changes: dict[str, Any], store: ArtifactStore,
@@ -112,9 +117,10 @@ def main(argv: list[str] | None = None) -> int:
     for name in names:
         entry = {"command": command.strip(), **measure_profile(name, args.demo_task, args.episodes, args.seed, store,
                                                                {})}
-        if name == "default":
-            others = doc.get("profiles", {})
-            doc = {**entry, "profiles": others}
+        if args.demo_task != TOP_LEVEL_TASK:
+            doc.setdefault("demo_tasks", {}).setdefault(args.demo_task, {})[name] = entry
+        elif name == "default":
+            doc = {**entry, "profiles": doc.get("profiles", {}), "demo_tasks": doc.get("demo_tasks", {})}
         else:
             doc.setdefault("profiles", {})[name] = entry
         atomic_write_json(out, doc)  # after every profile: a cut-off run keeps what it measured

@@ -105,9 +105,17 @@ def rung_fidelity() -> dict[str, Any]:
                 "note": "not measured: run benchmarks/fidelity.py"}
     doc = json.loads(path.read_text())
     t = doc["tasks"]["fetch-place-multigoal"]
-    return {**rung, "measured": t["ratio"], "ci": t["ratio_ci"], "seeds": 1, "episodes": t["episodes"],
+    rung = {**rung, "measured": t["ratio"], "ci": t["ratio_ci"], "seeds": 1, "episodes": t["episodes"],
             "env_steps": 0, "passed": bool(t["ratio"] >= FIDELITY_TARGET),
             "oracle_success": t["oracle_success"], "demonstrator_success": t["demonstrator_success"]}
+    hook = doc.get("demo_tasks", {}).get("fetch-hook", {}).get("default")
+    if hook:  # the hook skills: the same bar, their own figure (the rung's verdict stays the block's)
+        h = hook["tasks"]["fetch-hook"]
+        rung["hook"] = {"task": "fetch-hook", "measured": h["ratio"], "ci": h["ratio_ci"], "env_steps": 0,
+                        "target": FIDELITY_TARGET, "passed": bool(h["ratio"] >= FIDELITY_TARGET),
+                        "oracle_success": h["oracle_success"], "demonstrator_success": h["demonstrator_success"],
+                        "downstream": {k: v["ratio"] for k, v in hook["tasks"].items() if k != "fetch-hook"}}
+    return rung
 
 
 def rung_control() -> dict[str, Any]:
