@@ -130,13 +130,7 @@ def test_reaper_ends_the_session_and_only_it(tmp_path):
         assert wait_gone(info["session"], 5.0) == [], "session processes outlived the driver"
         assert all(alive(p) for p in info["bystanders"])
     finally:
-        for pid in info["session"] + info["bystanders"]:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-        proc.kill()
-        proc.wait()
+        _kill_all(info["session"] + info["bystanders"], proc)
 
 
 def test_reaper_where_nothing_is_left():
@@ -177,10 +171,14 @@ def test_local_ray_ends_with_a_killed_sweep_driver(tmp_path):
         kill_unreaped(proc)
         assert wait_gone(pids, 10.0) == [], {p: info["names"][str(p)] for p in pids if alive(p)}
     finally:
-        for pid in pids:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-        proc.kill()
-        proc.wait()
+        _kill_all(pids, proc)
+
+
+def _kill_all(pids, proc) -> None:
+    for pid in pids:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    proc.kill()
+    proc.wait()
