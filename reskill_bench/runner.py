@@ -178,14 +178,17 @@ def git_state(src: Path) -> tuple[str | None, bool | None]:
     """``(commit, dirty)`` of the git checkout at ``src`` (``(None, None)`` outside one, or without git).
 
     Read with ``--no-optional-locks``: a plain ``git status`` refreshes the index and so takes
-    ``.git/index.lock`` for a moment, which fails a concurrent run's (or the user's own) git command."""
+    ``.git/index.lock`` for a moment, which fails a concurrent run's (or the user's own) git command.
+    ``dirty`` speaks of the code: tracked files under ``results/`` are a sweep's own output (resuming a
+    committed sweep rewrites them, and moves a stale run to ``superseded/``), so they are left out."""
     git = ["git", "--no-optional-locks", "-C", str(src)]
     commit, dirty = None, None
     try:
         commit = subprocess.run([*git, "rev-parse", "HEAD"], capture_output=True, text=True,
                                 timeout=10).stdout.strip() or None
         if commit:
-            dirty = bool(subprocess.run([*git, "status", "--porcelain", "--untracked-files=no"],
+            dirty = bool(subprocess.run([*git, "status", "--porcelain", "--untracked-files=no", "--", ".",
+                                         ":(exclude)results"],
                                         capture_output=True, text=True, timeout=10).stdout.strip())
     except (OSError, subprocess.SubprocessError):
         pass

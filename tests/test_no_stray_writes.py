@@ -127,3 +127,19 @@ def test_provenance_reads_git_without_its_index_lock(tmp_path):
     assert index.stat().st_mtime_ns == stamp
     subprocess.run(["git", "-C", str(repo), "status", "--porcelain"], check=True, capture_output=True)
     assert index.stat().st_mtime_ns != stamp  # the control: without the option git writes it
+
+
+def test_provenance_dirty_speaks_of_code_not_of_results(tmp_path):
+    """A resumed committed sweep rewrites tracked files under results/ (and moves stale runs): that leaves
+    the code clean; a changed source file does not."""
+    repo = tmp_path / "repo"
+    (repo / "results").mkdir(parents=True)
+    (repo / "code.py").write_text("x = 1\n")
+    (repo / "results" / "metrics.csv").write_text("0,0.0\n")
+    git = ["git", "-C", str(repo), "-c", "user.email=t@t", "-c", "user.name=t"]
+    for args in (["init", "-q"], ["add", "."], ["commit", "-qm", "x"]):
+        subprocess.run([*git, *args], check=True, capture_output=True)
+    (repo / "results" / "metrics.csv").unlink()
+    assert git_state(repo)[1] is False
+    (repo / "code.py").write_text("x = 2\n")
+    assert git_state(repo)[1] is True
