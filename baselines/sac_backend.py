@@ -33,13 +33,18 @@ INSTALL_HINT = 'pip install -e ".[sbx]"'
 
 
 def check_backend(method: str, backend: str) -> None:
-    """One line if ``backend`` is unknown or its library is not installed (before any trial starts)."""
+    """One line if ``backend`` is not one of :data:`BACKENDS` (a config check: resolving a trial's hash must
+    not need the backend's library, so committed SBX trials resolve where SBX is not installed)."""
     if backend not in BACKENDS:
         from reskill_bench.errors import unknown_name
 
         raise unknown_name(f"backend of method {method}", backend, BACKENDS)
+
+
+def require_backend(backend: str) -> None:
+    """One line naming the install if ``backend``'s library is missing (when a model is built)."""
     if backend == "sbx" and importlib.util.find_spec("sbx") is None:
-        raise UserError(f"method {method}: backend=sbx needs SBX, which is not installed: {INSTALL_HINT}")
+        raise UserError(f"backend=sbx needs SBX, which is not installed: {INSTALL_HINT}")
 
 
 def is_sbx(model) -> bool:
@@ -83,6 +88,7 @@ def build_sac(backend: str, policy: str, env, seed: int, net_arch: list[int], sa
               warmup_from_policy: bool = False, **extra: Any):
     """A SAC model of ``backend`` on ``env`` with the method's hyperparameters (``sac_kwargs``: the config's
     SAC fields, without ``net_arch`` and ``backend``)."""
+    require_backend(backend)
     cls = sac_class(backend, warmup_from_policy)
     if backend == "sbx":
         return cls(policy, env, seed=seed, verbose=0, policy_kwargs={"net_arch": list(net_arch)},

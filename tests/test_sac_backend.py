@@ -51,11 +51,19 @@ def test_unknown_backend_is_one_line():
     assert "\n" not in str(e.value) and "sb3" in str(e.value)
 
 
-@pytest.mark.skipif(HAVE_SBX, reason="SBX is installed here")
-def test_sbx_without_the_extra_says_what_to_install():
+def test_sbx_without_the_extra_says_what_to_install(monkeypatch):
+    """A config naming sbx resolves (its hash needs no SBX); building the learner says what to install."""
+    from reskill_bench.baselines import sac_backend
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "sbx" else real(name, *a))
+    task, method = get_task("fetch-reach-stock"), get_method("sac-her")
+    *_, resolved = resolve_config(_trial("sac-her", {"backend": "sbx"}))
+    assert resolved["method_config"]["backend"] == "sbx"
     with pytest.raises(UserError) as e:
-        resolve_config(_trial("sac-her", {"backend": "sbx"}))
+        method.build_agent(task, method.make_config({**HER_FAST, "backend": "sbx"}), 0, {}, task.make)
     assert "\n" not in str(e.value) and 'pip install -e ".[sbx]"' in str(e.value)
+    assert sac_backend.is_sbx(object()) is False
 
 
 # -- with SBX --------------------------------------------------------------------------------------
