@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from reskill_bench.errors import UserError
+from reskill_bench.io import json_depth
 
 MANIFEST = "ARTIFACT.json"
 
@@ -375,17 +376,6 @@ def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def _depth(value: Any) -> int:
-    """Nesting depth of a parsed JSON value, without recursion."""
-    deepest, todo = 0, [(value, 1)]
-    while todo:
-        v, d = todo.pop()
-        if isinstance(v, (dict, list)):
-            deepest = max(deepest, d)
-            todo.extend((c, d + 1) for c in (v.values() if isinstance(v, dict) else v))
-    return deepest
-
-
 def parse_manifest(data: bytes) -> dict[str, Any]:
     """The manifest as a dict, refused unless it is UTF-8 JSON (no NaN or infinities, no repeated keys,
     nested at most :data:`MAX_MANIFEST_DEPTH` deep) of the expected fields and types."""
@@ -398,7 +388,7 @@ def parse_manifest(data: bytes) -> dict[str, Any]:
         raise ArchiveError(f"damaged manifest {MANIFEST} ({_line(exc)})") from None
     if not isinstance(value, dict):
         raise ArchiveError(f"damaged manifest {MANIFEST} (a JSON {type(value).__name__}, not an object)")
-    if _depth(value) > MAX_MANIFEST_DEPTH:
+    if json_depth(value, MAX_MANIFEST_DEPTH) > MAX_MANIFEST_DEPTH:
         raise ArchiveError(f"damaged manifest {MANIFEST} (nested more than {MAX_MANIFEST_DEPTH} deep)")
     _check_fields(value)
     return value

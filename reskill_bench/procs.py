@@ -50,13 +50,9 @@ def _zombie(pid: int) -> bool:
 
 def exited(pid: int) -> bool:
     """Whether process ``pid`` has exited (a zombie has; one of another user's has not)."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    except PermissionError:
-        return False
-    return _zombie(pid)
+    from reskill_bench.store import pid_alive
+
+    return not pid_alive(pid) or _zombie(pid)
 
 
 def _exit_watch(pid: int) -> Callable[[float], bool]:

@@ -311,7 +311,7 @@ def test_stale_lock_is_taken_over_and_released(scratch, capsys):
 
 
 def test_lock_is_released_on_error_and_interrupt(tmp_path):
-    from reskill_bench.sweep.lock import sweep_lock
+    from reskill_bench.lock import sweep_lock
 
     for exc in (RuntimeError("boom"), KeyboardInterrupt()):
         with pytest.raises(type(exc)):

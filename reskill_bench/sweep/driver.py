@@ -443,7 +443,7 @@ def _lock_held(exc: BaseException) -> LockHeld | None:
     """The refusal, when a trial failed because another live process holds its run directory (Ray raises
     the worker's exception wrapped in a RayTaskError and keeps the original as ``cause``); else None."""
     cause = getattr(exc, "cause", exc)
-    return cause if isinstance(cause, LockHeld) else exc if isinstance(exc, LockHeld) else None
+    return cause if isinstance(cause, LockHeld) else None
 
 
 def _record_failure(run_dir: Path, t: Trial, message: str, attempts: int, exc: BaseException | None = None):
