@@ -1,5 +1,6 @@
-# The CPU sweep on the paper's claims: the three released-equivalent Fetch tasks (skills from
-# fetch-place-multigoal), ReSkill, its two ablations and every baseline, 3 seeds.
+# The CPU sweep on the paper's claims: the four Fetch tasks (Slippery Push, Table Cleanup and Pyramid Stack
+# with skills from fetch-place-multigoal; Complex Hook with skills from fetch-hook), ReSkill, its two
+# ablations and every baseline, 3 seeds.
 #
 # Budget: 100k env steps a trial, chosen so the whole sweep fits about 16 core-hours on these machines.
 # Measured single-core speeds here (steps/s): reskill ~460, reskill-no-residual ~815, ppo ~440, sac-her /
@@ -26,11 +27,14 @@
 # its own 40 epochs instead of the profile's 8 (0.17 -> 0.48 on its demonstration task, docs/methods.md).
 # Nothing a trial of this sweep computes changed between those commits otherwise.
 #
+# Complex Hook (added after the first 90 trials): its own artifacts, from fetch-hook (dataset, skill model,
+# SPiRL model, PARROT flow, BC policy); a 100-step horizon, stepping at ~0.6-0.7x of Slippery Push.
+#
 # Resumable from committed results on a fresh clone: complete trials are skipped; the dataset is rebuilt
 # byte-identically from its key; the trained models are imported from results/cpu-paper/artifacts/.
 name: cpu-paper
-description: Slippery Push, Table Cleanup, Pyramid Stack; ReSkill, ablations and every baseline; 3 seeds x 100k env steps
-tasks: [fetch-slippery-push, fetch-table-cleanup, fetch-pyramid-stack]
+description: Slippery Push, Table Cleanup, Pyramid Stack, Complex Hook; ReSkill, ablations and every baseline; 3 seeds x 100k env steps
+tasks: [fetch-slippery-push, fetch-table-cleanup, fetch-pyramid-stack, fetch-complex-hook]
 methods:
   reskill: {}
   reskill-no-residual: {}
