@@ -15,7 +15,8 @@ from collections.abc import Callable
 from importlib import metadata
 
 from reskill_bench.tasks import fetch as _fetch
-from reskill_bench.tasks.registry import ROLES, TaskSpec, get_task, list_tasks, make_task, register_task
+from reskill_bench.tasks.registry import (ROLES, Shift, TaskSpec, get_task, list_tasks, make_task, register_task,
+                                         split_variant, variant_name)
 
 _LOADED = False
 
@@ -43,5 +44,5 @@ def register_gym_ids() -> None:
     load_suites()
 
 
-__all__ = ["ROLES", "TaskSpec", "get_task", "list_tasks", "load_suites", "make_task", "register_task",
-           "register_gym_ids"]
+__all__ = ["ROLES", "Shift", "TaskSpec", "get_task", "list_tasks", "load_suites", "make_task", "register_task",
+           "register_gym_ids", "split_variant", "variant_name"]

@@ -11,6 +11,9 @@ EXAMPLES = """examples:
   reskill-bench tasks
   reskill-bench tasks --role downstream
   reskill-bench tasks --json
+
+A task with shift axes (column shifts) also takes variants that set a level on them, wherever a task name
+is accepted: fetch-slippery-push@sliding_friction=0.1 (docs/tasks.md).
 """
 
 
@@ -35,8 +38,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps([t.as_dict() for t in tasks], indent=2))
         return 0
-    cols = ("name", "suite", "role", "skills_from", "obs_dim", "action_dim", "horizon", "gym_id")
-    rows = [[str(t.as_dict()[c] if t.as_dict()[c] is not None else "-") for c in cols] for t in tasks]
+    cols = ("name", "suite", "role", "skills_from", "obs_dim", "action_dim", "horizon", "gym_id", "shifts")
+    rows = [[str(t.as_dict()[c] if t.as_dict()[c] is not None else "-") for c in cols[:-1]]
+            + [",".join(t.shifts) or "-"] for t in tasks]
     widths = [max(len(c), *(len(r[i]) for r in rows)) if rows else len(c) for i, c in enumerate(cols)]
     print("  ".join(c.ljust(w) for c, w in zip(cols, widths)))
     for r in rows:

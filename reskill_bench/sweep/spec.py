@@ -28,7 +28,7 @@ from reskill_bench.checks import (MAX_EPISODES, MAX_THREADS, SEED_MAX, SeedInt, 
 from reskill_bench.errors import UserError, close_matches, unknown_name
 from reskill_bench.methods import ARTIFACT_PROFILES, ArtifactSettings, get_method, registered_methods
 from reskill_bench.runner import TrialConfig, resolve_config
-from reskill_bench.tasks import list_tasks
+from reskill_bench.tasks import get_task, list_tasks
 
 
 
@@ -313,14 +313,22 @@ def _fields_at(loc: tuple) -> list[str]:
 
 def expand(spec: SweepSpec) -> list[Trial]:
     """The trials of a spec (task-major, then method, then seed), every name and setting validated."""
-    known_tasks = [t.name for t in list_tasks()]
+    names: list[str] = []  # canonical: a variant's values as the registry writes them
     for i, task in enumerate(spec.tasks):
-        if task not in known_tasks:
-            raise unknown_name(f"task (tasks[{i}])", task, known_tasks)
+        if "@" not in task and task not in {t.name for t in list_tasks()}:
+            raise unknown_name(f"task (tasks[{i}])", task, [t.name for t in list_tasks()])
+        try:
+            name = get_task(task).name
+        except UserError as exc:
+            raise UserError(f"tasks[{i}]: {exc}") from None
+        if name in names:
+            raise UserError(f"tasks[{i}]: {task!r} is the same task as tasks[{names.index(name)}] "
+                            f"({spec.tasks[names.index(name)]!r})")
+        names.append(name)
     settings = spec.artifact_settings()
     methods = registered_methods()
     trials = []
-    for task in spec.tasks:
+    for task in names:
         for label, entry in spec.methods.items():
             entry = entry or SweepMethod()
             base = entry.method or label

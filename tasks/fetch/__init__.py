@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from reskill_bench.tasks.demonstrators import register_demonstrator
 from reskill_bench.tasks.fetch.demonstrators import FETCH_DEMONSTRATORS
-from reskill_bench.tasks.registry import TaskSpec, register_task
+from reskill_bench.tasks.registry import Shift, TaskSpec, register_task
 
 _ENV = "reskill_bench.tasks.fetch.tasks"
 # Velocities in the skill state (observation ++ goal): the block's linear and angular velocity relative to
@@ -33,6 +33,10 @@ FETCH_TASKS = (
         horizon=50, obs_dim=25, action_dim=4, skill_state_dim=28, skill_state_velocity_dims=_VEL,
         demonstrators=("push",),
         description="sliding friction 1.0 -> 0.25, fingers held closed; block within 3 cm (xy) of the goal",
+        # 1.0 is the demonstrations' friction (the scene of fetch-push-control); the noise-free push
+        # demonstrator solves 1.00 there, 0.90 at 0.25, 0.08 at 0.1, 0.01 at 0.05 (docs/tasks.md)
+        shifts={"sliding_friction": Shift(0.25, 0.01, 2.0, "every geom's sliding friction (1.0 in the "
+                                                            "demonstrations)")},
     ),
     TaskSpec(
         name="fetch-push-control", suite="fetch", role="control", skills_from="fetch-place-multigoal",
@@ -55,6 +59,8 @@ FETCH_TASKS = (
         horizon=50, obs_dim=40, action_dim=4, skill_state_dim=28, skill_state_velocity_dims=_VEL,
         demonstrators=("pick-and-place",),
         description="stack the 5 cm block on a 7 cm, 10 kg block at a random place",
+        # the noise-free pick-and-place demonstrator: 1.00 at 0.035, 0.82 at 0.065, 0.42 at 0.10 (docs/tasks.md)
+        shifts={"big_half": Shift(0.035, 0.02, 0.15, "half the side of the big block, m (its top rises with it)")},
     ),
     TaskSpec(
         name="fetch-complex-hook", suite="fetch", role="downstream", skills_from="fetch-hook",

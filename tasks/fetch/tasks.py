@@ -108,7 +108,9 @@ class FetchSlipperyPushEnv(FetchTaskEnv):
     xy_threshold = 0.03
     fixed_goal = np.array([1.316193226, 0.7074910037, 0.4245288])
 
-    def __init__(self, **kwargs):
+    def __init__(self, sliding_friction: float | None = None, **kwargs):
+        if sliding_friction is not None:  # a shift-severity variant (fetch-slippery-push@sliding_friction=...)
+            self.sliding_friction = float(sliding_friction)
         super().__init__(block_gripper=True, **kwargs)
 
     def edit_scene(self, spec):
@@ -184,6 +186,11 @@ class FetchPyramidStackEnv(FetchTaskEnv):
     small_half = 0.025
     xy_threshold = 0.02
     z_threshold = 0.01
+
+    def __init__(self, big_half: float | None = None, **kwargs):
+        if big_half is not None:  # a shift-severity variant (fetch-pyramid-stack@big_half=...)
+            self.big_half = float(big_half)
+        super().__init__(**kwargs)
 
     def edit_scene(self, spec):
         super().edit_scene(spec)

@@ -10,18 +10,18 @@ from __future__ import annotations
 from reskill_bench.tasks.demonstrators import register_demonstrator
 from reskill_bench.tasks.metaworld import demonstrators as _demos
 from reskill_bench.tasks.metaworld.env import HORIZON, OBS_DIM, SKILL_HORIZON, SKILL_STATE_DIM
-from reskill_bench.tasks.registry import TaskSpec, register_task
+from reskill_bench.tasks.registry import Shift, TaskSpec, register_task
 
 _ENV = "reskill_bench.tasks.metaworld.env"
 
 
 def _spec(name: str, cls: str, role: str, demonstrators: tuple[str, ...], description: str,
-          skills_from: str | None = None) -> TaskSpec:
+          skills_from: str | None = None, shifts: dict[str, Shift] | None = None) -> TaskSpec:
     return TaskSpec(
         name=name, suite="metaworld", role=role, gym_id=f"reskill_bench/{cls.removesuffix('Env')}-v0",
         entry_point=f"{_ENV}:{cls}", horizon=HORIZON, obs_dim=OBS_DIM, action_dim=4,
         skill_state_dim=SKILL_STATE_DIM, skills_from=skills_from, demonstrators=demonstrators,
-        skill_horizon=SKILL_HORIZON, description=description,
+        skill_horizon=SKILL_HORIZON, description=description, shifts=shifts or {},
     )
 
 
@@ -35,7 +35,8 @@ METAWORLD_TASKS = (
     _spec("metaworld-pick-place-wall", "MetaWorldPickPlaceWallEnv", "downstream", ("metaworld-pick-place",),
           "pick-place-wall-v3: a wall between puck and goal to lift over (obstacle)", "metaworld-pick-place"),
     _spec("metaworld-slippery-push", "MetaWorldSlipperyPushEnv", "downstream", ("metaworld-push",),
-          "push-v3 with every geom's sliding friction x 0.25 (friction)", "metaworld-push"),
+          "push-v3 with every geom's sliding friction x 0.25 (friction)", "metaworld-push",
+          {"friction_scale": Shift(0.25, 0.01, 2.0, "factor on every geom's sliding friction (1 = stock)")}),
     _spec("metaworld-shelf-place", "MetaWorldShelfPlaceEnv", "downstream", ("metaworld-pick-place",),
           "shelf-place-v3: place the block on a shelf 30 cm up, inside its frame (height, layout)",
           "metaworld-pick-place"),

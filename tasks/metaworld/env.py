@@ -55,7 +55,10 @@ class MetaWorldTaskEnv(gym.Env):
     #: object-to-goal distance (m) under which Meta-World reports success (push-v3: 5 cm, the others 7 cm)
     success_radius = 0.07
 
-    def __init__(self, render_mode: str | None = None, camera_name: str | None = None):
+    def __init__(self, render_mode: str | None = None, camera_name: str | None = None,
+                 friction_scale: float | None = None):
+        if friction_scale is not None:  # a shift-severity variant (metaworld-slippery-push@friction_scale=...)
+            self.friction_scale = float(friction_scale)
         from metaworld.env_dict import ALL_V3_ENVIRONMENTS  # lazy: keeps `import reskill_bench` light
 
         mw = ALL_V3_ENVIRONMENTS[self.env_name](render_mode=render_mode, camera_name=camera_name)
