@@ -51,6 +51,8 @@ class Report:
     #: row label -> the directory it came from; empty for a single directory (no source column then)
     row_source: dict[str, str] = field(default_factory=dict)
     claims: list = field(default_factory=list)  # the paper's claims against the sweep (analysis.claims)
+    #: dose-response rows, one per level of each severity axis of the sweep (analysis.shift); empty without one
+    dose: list = field(default_factory=list)
 
     @property
     def merged(self) -> bool:

@@ -16,6 +16,7 @@ import numpy as np
 from reskill_bench.analysis import stats
 from reskill_bench.analysis.curves import align
 from reskill_bench.analysis.cells import ALL, LEVELS, Report, is_reskill
+from reskill_bench.analysis.shift import axes_of
 
 STYLE = {
     "font.family": "DejaVu Sans",  # ships with matplotlib: the same glyphs on every machine
@@ -190,6 +191,80 @@ def improvement(rep: Report, plt, reps: int, seed: int):
     return fig
 
 
+def _log_x(values: list[float]) -> bool:
+    """A log-scaled x axis for levels that are all positive and span a factor of 4 or more."""
+    return min(values) > 0 and max(values) / min(values) >= 4
+
+
+def _dodge(xs: list[float], k: int, count: int, log: bool) -> list[float]:
+    """The levels of the k-th of ``count`` methods nudged sideways (1.2 % of the axis' span a step, on its
+    scale), so that equal results do not hide one another's error bars."""
+    step = 0.012 * (k - (count - 1) / 2)
+    if log:
+        return [x * (max(xs) / min(xs)) ** step for x in xs]
+    return [x + step * ((max(xs) - min(xs)) or 1.0) for x in xs]
+
+
+def shift(rep: Report, plt):
+    """Dose-response (:mod:`.shift`): a column per severity axis; on top each method's final-success IQM
+    with its 95 % CI at every level (the demonstrator dashed, the oracle dotted, where levels.json gives
+    them), below P(ReSkill > no-residual) with its CI against 0.5 (when the sweep has both rows)."""
+    axes = axes_of(rep.dose)
+    if not axes:
+        return None
+    paired = any(r.improvement is not None for r in rep.dose)
+    nrows = 2 if paired else 1
+    fig, panels = plt.subplots(nrows, len(axes), figsize=(4.2 * len(axes), 3.0 * nrows), squeeze=False)
+    for j, (base, param, rows) in enumerate(axes):
+        rows = sorted(rows, key=lambda r: r.value)  # lines join the levels in the parameter's order
+        xs = [r.value for r in rows]
+        top = panels[0][j]
+        drawn = [m for m in rep.info.methods if any(r.n.get(m) for r in rows)]
+        for k, label in enumerate(drawn):
+            pts = [(x, r.final[label]) for x, r in zip(_dodge(xs, k, len(drawn), _log_x(xs)), rows) if r.n.get(label)]
+            x, e = [p[0] for p in pts], [p[1] for p in pts]
+            y = np.array([v.value for v in e])
+            yerr = np.array([[v.value - v.lo for v in e], [v.hi - v.value for v in e]])
+            top.errorbar(x, y, yerr=yerr, color=_color(rep, label), lw=1.5, marker="o", ms=3, capsize=2,
+                         label=label)
+        for what, ls, marker in (("demonstrator", "--", "x"), ("oracle", ":", "+")):
+            # NaN where a level was not measured (or no skill model applies): the line breaks there, never
+            # bridging a level it knows nothing about
+            ys = [math.nan if r.level is None or getattr(r.level, what) is None else getattr(r.level, what)
+                  for r in rows]
+            if not all(math.isnan(v) for v in ys):
+                top.plot(xs, ys, color="black", lw=1.0, ls=ls, marker=marker, ms=4, label=what)
+        top.set_title(f"{base}: {param}")
+        top.set_ylabel("final success (IQM, 95 % CI)")
+        top.set_ylim(-0.02, 1.02)
+        if top.get_legend_handles_labels()[0]:
+            top.legend(loc="best", frameon=False)
+        column = [top]
+        if paired:
+            bottom = panels[1][j]
+            pts = [(r.value, r.improvement) for r in rows if r.improvement is not None
+                   and not math.isnan(r.improvement.value)]
+            pair = next((r.pair for r in rows if r.pair), None)
+            if pts:
+                y = np.array([p[1].value for p in pts])
+                yerr = np.array([[p[1].value - p[1].lo for p in pts], [p[1].hi - p[1].value for p in pts]])
+                color = _color(rep, pair[0])
+                bottom.errorbar([p[0] for p in pts], y, yerr=yerr, color=color, lw=1.5, marker="o", ms=3, capsize=2)
+            bottom.axhline(0.5, color="grey", ls="--", lw=0.8)
+            bottom.set_ylim(-0.03, 1.03)
+            who = f"P({pair[0]} > {pair[1]})" if pair else "P(ReSkill > no residual)"
+            bottom.set_ylabel(f"{who}\nfinal success (95 % CI)")
+            column.append(bottom)
+        for ax in column:
+            if _log_x(xs):
+                ax.set_xscale("log")
+            ax.set_xticks(xs, labels=[f"{v:g}" for v in xs])
+            ax.minorticks_off()
+            ax.set_xlabel(param)
+    fig.tight_layout()
+    return fig
+
+
 def plot_files(rep: Report, *, reps: int = stats.DEFAULT_REPS, seed: int = stats.DEFAULT_SEED) -> dict[str, bytes]:
     """Every plot as PNG and PDF bytes by path (``plots/<name>.<ext>``); a plot with nothing to show is left
     out. Each figure is closed as soon as it is rendered, so only one is in memory at a time."""
@@ -204,7 +279,8 @@ def plot_files(rep: Report, *, reps: int = stats.DEFAULT_REPS, seed: int = stats
         for name, make in (("success_curves", lambda: success_curves(rep, plt, reps, seed)),
                            ("sample_efficiency", lambda: sample_efficiency(rep, plt)),
                            ("meaningful_skills", lambda: meaningful_skills(rep, plt)),
-                           ("probability_of_improvement", lambda: improvement(rep, plt, reps, seed))):
+                           ("probability_of_improvement", lambda: improvement(rep, plt, reps, seed)),
+                           ("shift", lambda: shift(rep, plt))):
             fig = make()
             if fig is None:
                 continue

@@ -22,6 +22,7 @@ from reskill_bench.analysis.curves import Run, align
 from reskill_bench.analysis.merge import load_merged
 from reskill_bench.analysis.outputs import check_out_dir, write_outputs
 from reskill_bench.analysis.plots import plot_files
+from reskill_bench.analysis.shift import dose_response, merged_levels, severity_axes
 from reskill_bench.analysis.tables import table_files
 from reskill_bench.errors import UserError, unknown_name
 
@@ -31,10 +32,12 @@ def compute(results_dirs: Path | Sequence[Path], reference: str | None = None, *
     """Every statistic of the report from the runs under one results directory or several (read-only).
 
     Several directories are merged by :func:`reskill_bench.analysis.merge.load_merged`, which refuses
-    directories measured differently. A (task, row) pair no spec names gets no cell.
+    directories measured differently. A (task, row) pair no spec names gets no cell. A severity axis of the
+    tasks gives the dose-response rows (:mod:`.shift`), joined with each directory's ``levels.json``.
     """
     dirs = [Path(results_dirs)] if isinstance(results_dirs, (str, Path)) else [Path(d) for d in results_dirs]
     info, runs, sources, row_source, extra = load_merged(dirs)
+    levels = merged_levels(dirs)  # before any statistic: a damaged levels.json refuses the report at once
     labels = list(info.methods)
     named = {(r.task, r.label) for r in runs}  # every trial of every spec is a run (of any status)
     reference = reference or default_reference(labels)
@@ -74,7 +77,8 @@ def compute(results_dirs: Path | Sequence[Path], reference: str | None = None, *
                               stats.iqm_ci(aucs, **kw), int(sum(a.size for a in aucs)),
                               stats.iqm_ci(meaningful, **kw) if logs_meaningful else None))
     rows = claims(runs, info.methods, info.tasks, grid, reps=reps, seed=seed, how=how)
-    return Report(info, runs, reference, cells, extra, grid, sources, row_source, rows)
+    dose = dose_response(runs, info.methods, severity_axes(info.tasks), reps=reps, seed=seed, levels_info=levels)
+    return Report(info, runs, reference, cells, extra, grid, sources, row_source, rows, dose)
 
 
 def build_report(results_dirs: Path | Sequence[Path], out: Path | None = None, reference: str | None = None, *,

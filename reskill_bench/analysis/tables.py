@@ -15,6 +15,7 @@ from reskill_bench.analysis.claims import (INCONCLUSIVE, LEVEL, NOT_MEASURABLE, 
                                           SUPPORTED, pct)
 from reskill_bench.analysis import stats
 from reskill_bench.analysis.cells import ABLATION_NAMES, ALL, LEVELS, Cell, Report, is_reskill, status_counts
+from reskill_bench.analysis.shift import axes_of
 
 
 def fmt_num(v: float, digits: int = 2) -> str:
@@ -231,6 +232,88 @@ def claims_markdown(rep: Report) -> str:
     return f"{title}\n\n{note}\n\n" + markdown(header, rows)
 
 
+def _level_cells(level, known: bool) -> list[str]:
+    """The demonstrator and oracle cells of a level (none when the axis has no levels.json entry)."""
+    if not known:
+        return []
+    if level is None:
+        return ["n/a", "n/a"]
+    return [fmt_num(level.demonstrator), "-" if level.oracle is None else fmt_num(level.oracle)]
+
+
+def _shift_note(rep: Report) -> str:
+    pair = next((r.pair for r in rep.dose if r.pair), None)
+    episodes = sorted({r.level.episodes for r in rep.dose if r.level is not None})
+    text = ("How final success changes as a shift grows more severe. The sweep runs a base task at several "
+            "levels of one parameter (its variants `BASE@PARAM=VALUE`); each section below is one such axis, with "
+            "a row per level in the order the spec lists them. A method's cell is the IQM of the final success "
+            "(the success rate at a run's last evaluation) of its complete runs at that level, with a "
+            "stratified-bootstrap 95 % CI over seeds and, in parentheses, how many complete runs it pools "
+            "(`-`: the spec does not run the method at that level).")
+    if pair:
+        me, other = pair
+        text += (f" P({me} > {other}) is the chance that a run of `{me}` at the level ends with a higher final "
+                 f"success than a run there of `{other}` (ReSkill without its residual policy), a tie counting half, "
+                 f"with its bootstrap 95 % CI. The verdict, on whether the residual policy helps at that level, "
+                 f"is read off that CI alone: `{SUPPORTED}` when its lower end is above 0.5, `{NOT_SUPPORTED}` "
+                 f"when its upper end is 0.5 or below, `{INCONCLUSIVE}` when it holds 0.5 and reaches above it, "
+                 f"`{NOT_MEASURABLE}` when either row has no complete run at the level.")
+    if episodes:
+        over = f"{episodes[0]} episodes a level" if len(episodes) == 1 else "the episodes its levels.json states"
+        text += (f" Demonstrator and oracle: the success of the task's scripted demonstrator and of the skill "
+                 f"model's oracle at the level, measured apart from the sweep over {over} (`levels.json`; `-`: no "
+                 f"skill model applies, n/a: the level was not measured).")
+    return text
+
+
+def shift_markdown(rep: Report) -> str:
+    """The dose-response table (:mod:`reskill_bench.analysis.shift`): a section per severity axis, a row per
+    level."""
+    kind = "sweeps" if rep.merged else "sweep"
+    text = [f"# Dose-response, {kind} `{rep.info.name}`", "", _shift_note(rep), ""]
+    for base, param, rows in axes_of(rep.dose):
+        labels = [m for m in rep.info.methods if any(m in r.final for r in rows)]
+        known = any(r.level is not None for r in rows)
+        pair = next((r.pair for r in rows if r.pair), None)
+        header = [param, *(["demonstrator success", "oracle success"] if known else []),
+                  *(f"{m} final success IQM [95% CI] (runs)" for m in labels)]
+        if pair:
+            header += [f"P({pair[0]} > {pair[1]}) [95% CI]", "verdict"]
+        body = []
+        for r in rows:
+            row = [repr(r.value), *_level_cells(r.level, known)]
+            row += [("-" if m not in r.final else f"{_ci(r.final[m]) if r.n[m] else 'n/a'} ({r.n[m]})")
+                    for m in labels]
+            if pair:
+                row += ["n/a", NOT_MEASURABLE] if r.improvement is None else [_ci(r.improvement), r.verdict]
+            body.append(row)
+        text += [f"## `{base}`: {param}", "", markdown(header, body)]
+    return "\n".join(text)
+
+
+def shift_csv(rep: Report) -> str:
+    """The dose-response rows, one per (level, method), every number in its own column."""
+    cols = ["base", "param", "value", "task", "method", *(["source"] if rep.merged else []), "runs", "final_iqm",
+            "final_lo", "final_hi", "improvement_of", "improvement", "improvement_lo", "improvement_hi", "verdict",
+            "demonstrator", "oracle", "ratio", "ratio_lo", "ratio_hi", "skill_model", "episodes"]
+    out = [cols]
+    for r in rep.dose:
+        p, lv = r.improvement, r.level
+        pair = ["", "", "", "", ""]
+        if r.pair and p is not None:
+            pair = [f"{r.pair[0]} > {r.pair[1]}", _num(p.value), _num(p.lo), _num(p.hi), r.verdict]
+        ci = lv.ratio_ci if lv is not None and lv.ratio_ci else (None, None)
+        level = ["", "", "", "", "", "", ""] if lv is None else [
+            _num(lv.demonstrator), _num(lv.oracle), _num(lv.ratio), _num(ci[0]), _num(ci[1]), lv.skill_model or "",
+            lv.episodes]
+        for m in rep.info.methods:
+            if m in r.final:
+                e = r.final[m]
+                out.append([r.base, r.param, repr(r.value), r.task, m, *_source(rep, m), r.n[m], _num(e.value),
+                            _num(e.lo), _num(e.hi), *pair, *level])
+    return _csv(out)
+
+
 def _csv(rows: list[list[str]]) -> str:
     buf = io.StringIO()
     csv.writer(buf, lineterminator="\n").writerows(rows)
@@ -238,7 +321,8 @@ def _csv(rows: list[list[str]]) -> str:
 
 
 def table_files(rep: Report) -> dict[str, bytes]:
-    """``tables/{main,ablation}.{md,csv,tex}``, ``tables/summary.{md,tex}`` (the rows over all tasks) and
+    """``tables/{main,ablation}.{md,csv,tex}``, ``tables/summary.{md,tex}`` (the rows over all tasks),
+    ``tables/claims.md``, ``tables/shift.{md,csv}`` (only for a sweep with a severity axis) and
     ``tables/runs.{md,csv}``, by path relative to the report's output directory."""
     files: dict[str, bytes] = {}
 
@@ -279,6 +363,9 @@ def table_files(rep: Report) -> dict[str, bytes]:
         put("ablation.tex", latex(header, rows, f"Ablations of ReSkill, {kind.lower()} {info.name}. {abl_note}"))
     if rep.claims:
         put("claims.md", claims_markdown(rep))
+    if rep.dose:
+        put("shift.md", shift_markdown(rep))
+        put("shift.csv", shift_csv(rep))
     put("runs.md", runs_markdown(rep))
     header, rows = runs_rows(rep)
     put("runs.csv", _csv([header, *rows]))
@@ -286,4 +373,4 @@ def table_files(rep: Report) -> dict[str, bytes]:
 
 
 __all__ = ["fmt_num", "fmt_steps", "latex", "main_csv", "main_rows", "markdown", "runs_markdown", "runs_rows",
-           "table_files"]
+           "shift_csv", "shift_markdown", "table_files"]
