@@ -32,7 +32,7 @@ def main() -> None:
 
     import torch
 
-    from reskill_bench.reskill.agent import make_reskill_agent
+    from reskill_bench.reskill.agent import ReSkillAgent
     from reskill_bench.reskill.config import get_reskill_config
     from reskill_bench.bench.agent_speed import compare_agent_speed
     from reskill_bench.settings import parse_settings
@@ -45,7 +45,7 @@ def main() -> None:
     torch.manual_seed(0)
     model = SkillModel(get_config(args.preset), task.skill_state_dim, task.action_dim)
     cfg = get_reskill_config(args.preset, task=task.name, overrides=parse_settings(args.overrides))
-    agent = make_reskill_agent(task.make, model, cfg, seed=0)
+    agent = ReSkillAgent(task.make, model, cfg, seed=0)
     update_cpu = [0.0]
     for learner in (agent.hl, agent.res):  # time the updates from outside, on this instance only
         def timed(buffer, last_value=0.0, _update=learner.update):

@@ -30,7 +30,7 @@ from reskill_bench.io import atomic_write_json
 from reskill_bench.reskill.build import MODEL_FILE
 from reskill_bench.reskill.fidelity import measure_fidelity
 from reskill_bench.reskill.model import load_skill_model
-from reskill_bench.runner import resolve_artifacts
+from reskill_bench.trial import resolve_artifacts
 from reskill_bench.store import ArtifactStore
 from reskill_bench.sweep.driver import import_shipped
 from reskill_bench.sweep.spec import expand, load_spec, trial_artifacts

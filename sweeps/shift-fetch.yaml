@@ -3,10 +3,11 @@
 # Two severity axes, each a task's shift scaled level by level (task variants BASE@PARAM=VALUE, see
 # docs/tasks.md), from no shift to where the noise-free demonstrator fails:
 # - Slippery Push's sliding friction: 1.0 (the demonstrations' friction), 0.25 (the released task), then
-#   0.2, 0.15, 0.1, 0.05; the push demonstrator solves 1.00, 0.90, ..., 0.08 at 0.1, 0.01 at 0.05.
+#   0.2, 0.15, 0.1, 0.05; the noise-free push demonstrator solves 1.00, 0.86, 0.70, 0.50, 0.18, 0.01.
 # - Pyramid Stack's big block, half its side in m: 0.035 (the released task), 0.065, 0.08, 0.10, 0.12; the
 #   pick-and-place demonstrator solves 1.00, 0.82, 0.67, 0.42, 0.38 (its top rises above the lift height).
-# Per level: experiments/shift_levels.py measures the demonstrator and the skills' oracle (levels.json).
+# Those figures, and the skills' oracle at each level, are levels.json (experiments/shift_levels.py, 100
+# episodes per level on reset seeds 0-99).
 #
 # Arms: ReSkill and its no-residual ablation, the skills of fetch-place-multigoal (the default profile's
 # model, shipped in artifacts/). The residual's gate is the same at every level, the paper preset's: a

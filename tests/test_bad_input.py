@@ -5,7 +5,8 @@ store's stale temporary directories.
 Every malformed case is ``reskill_bench.cli.main(argv)`` in this process, with cwd, HOME, XDG_CACHE_HOME,
 RESKILL_BENCH_CACHE inside a scratch directory and TMPDIR in a sentinel directory beside it that must stay
 empty (SB3 and torch write there). Validation must fire before any heavy work, so none of these cases
-starts Ray or trains anything. (benchmarks/bad_inputs.py fires ~280 such inputs as separate processes.)
+starts Ray or trains anything. (tests/test_bad_input_cli.py holds ~250 more, each also run as its own
+process: `pytest -m slow`.)
 """
 
 from __future__ import annotations

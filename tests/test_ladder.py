@@ -1,4 +1,4 @@
-"""The ladder's file is a pure function of the committed runs: `python benchmarks/ladder.py` gives it back."""
+"""The ladder's file is a pure function of the committed runs: `python experiments/ladder.py` gives it back."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _ladder_module():
-    spec = importlib.util.spec_from_file_location("ladder_benchmark", ROOT / "benchmarks" / "ladder.py")
+    spec = importlib.util.spec_from_file_location("ladder_experiment", ROOT / "experiments" / "ladder.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module

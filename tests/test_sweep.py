@@ -75,9 +75,12 @@ def test_bare_name_resolves_to_the_shipped_spec(tmp_path, monkeypatch):
 
 
 def test_every_shipped_spec_expands(capsys):
+    """The shipped specs (sweeps/) and the experiments' own (experiments/specs/, run by path: the ladder's)."""
     shipped = sorted(load_spec("smoke")[1].parent.glob("*.yaml"))
     assert {p.stem for p in shipped} >= {"smoke"}
-    for p in shipped:
+    experiments = sorted((TESTS.parent / "experiments" / "specs").glob("*.yaml"))
+    assert {p.stem for p in experiments} >= {"ladder-control", "ladder-sac"}
+    for p in shipped + experiments:
         spec, _ = load_spec(p)
         assert len(expand(spec)) == len(spec.tasks) * len(spec.methods) * len(spec.seed_list())
 

@@ -1,6 +1,6 @@
 """Sanity learning check for ``sac-her``: success rate against env steps on a reach or push task.
 
-A benchmark, not a CI test (minutes to hours of CPU). The issue's bar: at least 90 % success on the
+An experiment, not a CI test (minutes to hours of CPU). The issue's bar: at least 90 % success on the
 push-equivalent or a reach task within a stated budget. Tasks:
 
 - ``fetch-reach-stock``: Gymnasium-Robotics ``FetchReach-v4`` unchanged (the harness has no reach task of
@@ -11,8 +11,8 @@ Evaluation as the trial runner's: ``--eval-episodes`` episodes with fixed seeds,
 success = ``is_success`` at the last step. Prints one line per evaluation and the first env-step count at or
 above ``--threshold``; ``--out`` writes the curve as CSV.
 
-    nice -n 10 .venv/bin/python benchmarks/sanity_sac_her.py --task fetch-reach-stock --steps 20000
-    nice -n 10 .venv/bin/python benchmarks/sanity_sac_her.py --task fetch-push-stock --steps 300000 \
+    nice -n 10 .venv/bin/python experiments/sanity_sac_her.py --task fetch-reach-stock --steps 20000
+    nice -n 10 .venv/bin/python experiments/sanity_sac_her.py --task fetch-push-stock --steps 300000 \
         --set learning_starts=1000 --set batch_size=512
 """
 

@@ -1,6 +1,6 @@
 """Why the BC policy fails its rung: clone each demonstrator alone, and both together, side by side.
 
-    python benchmarks/bc_modes.py [--epochs 40] [--eval-episodes 100] [--json out.json]
+    python experiments/bc_modes.py [--epochs 40] [--eval-episodes 100] [--json out.json]
 
 ``fetch-place-multigoal`` is demonstrated by two controllers, one per episode, on the same goal
 distribution: ``push`` (fingers closed, approach behind the block) and ``pick-and-place`` (open, grasp,
@@ -37,15 +37,13 @@ def main() -> None:
     from reskill_bench.baselines.bc_finetune import BCConfig, train_bc
     from reskill_bench.baselines.scripted import ScriptedAgent
     from reskill_bench.data.dataset import load_dataset
-    from reskill_bench.methods import ARTIFACT_PROFILES, get_method
-    from reskill_bench.runner import evaluate, resolve_artifacts
-    from reskill_bench.tasks import get_task
+    from reskill_bench.runner import evaluate
+    from reskill_bench.trial import TrialConfig, resolve, resolve_artifacts
 
     torch.set_num_threads(1)
-    task = get_task(args.task)
-    method = get_method("bc-finetune")
-    config = method.make_config({}, task=task.name)
-    arts = resolve_artifacts(method.artifacts(task, config, ARTIFACT_PROFILES["default"]))
+    trial = resolve(TrialConfig(task=args.task, method="bc-finetune"))  # the method as a sweep builds it
+    task, config = trial.task, trial.method_config
+    arts = resolve_artifacts(trial.artifacts())
     dataset = load_dataset(arts["dataset"])
     names = sorted({e.attrs["demonstrator"] for e in dataset.episodes})
 

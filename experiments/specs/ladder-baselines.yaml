@@ -1,5 +1,5 @@
 # Ladder, baseline rungs on the no-shift control task: SPiRL and PARROT from the same demonstrations and
-# artifact profile as ReSkill's rung 2 (sweeps/ladder-control.yaml), >= 50 % final success within 300k env
+# artifact profile as ReSkill's rung 2 (ladder-control.yaml), >= 50 % final success within 300k env
 # steps each. ~8-10 min a trial on one core once the artifacts exist.
 name: ladder-baselines
 description: spirl and parrot on fetch-push-control, 3 seeds x 300k env steps (baseline sanity rungs)

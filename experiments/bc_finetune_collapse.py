@@ -1,6 +1,6 @@
 """Why ``bc-finetune`` (rl=sac) loses its clone in its first SAC updates, arm by arm.
 
-    python benchmarks/bc_finetune_collapse.py [--task fetch-table-cleanup] [--arms defaults,alpha0,alpha-off,warmup]
+    python experiments/bc_finetune_collapse.py [--task fetch-table-cleanup] [--arms defaults,alpha0,alpha-off,warmup]
         [--steps 15000] [--json out.json]
 
 In ``results/cpu-paper`` the fine-tuned actor starts from the clone (at env step 0, Table Cleanup 0.80 and
@@ -53,15 +53,13 @@ def main() -> None:
     import numpy as np
     import torch
 
-    from reskill_bench.methods import ARTIFACT_PROFILES, get_method
-    from reskill_bench.runner import EVAL_SEED_BASE, evaluate, resolve_artifacts, seed_everything
-    from reskill_bench.tasks import get_task
+    from reskill_bench.runner import EVAL_SEED_BASE, evaluate, seed_everything
+    from reskill_bench.trial import TrialConfig, resolve, resolve_artifacts
 
     torch.set_num_threads(1)
-    task = get_task(args.task)
-    method = get_method("bc-finetune")
-    config = method.make_config({}, task=task.name)
-    arts = resolve_artifacts(method.artifacts(task, config, ARTIFACT_PROFILES["default"]))
+    trial = resolve(TrialConfig(task=args.task, method="bc-finetune"))  # the method as a sweep builds it
+    task, method, config = trial.task, trial.method, trial.method_config
+    arts = resolve_artifacts(trial.artifacts())
     print(f"BC policy: {arts['bc_policy']}", flush=True)
     marks = sorted({int(s) for s in args.at.split(",") if int(s) <= args.steps} | {args.steps})
 

@@ -1,6 +1,6 @@
 """Sanity check for ``bc-finetune``: does it start above the scratch baselines on fetch-slippery-push?
 
-A benchmark, not a CI test. Builds the demonstration dataset (``--episodes`` on fetch-place-multigoal) and the
+An experiment, not a CI test. Builds the demonstration dataset (``--episodes`` on fetch-place-multigoal) and the
 BC policy through the artifact store exactly as a trial does, then evaluates, with the trial runner's
 protocol (fixed evaluation seeds, deterministic actions, success at the last step), at env step 0:
 
@@ -11,7 +11,7 @@ protocol (fixed evaluation seeds, deterministic actions, success at the last ste
 Optionally (``--finetune-steps``) continues bc-finetune (rl=sac) and sac from scratch for that many env
 steps and evaluates again.
 
-    nice -n 10 .venv/bin/python benchmarks/sanity_bc_finetune.py --episodes 500 --bc-epochs 30
+    nice -n 10 .venv/bin/python experiments/sanity_bc_finetune.py --episodes 500 --bc-epochs 30
 """
 
 from __future__ import annotations

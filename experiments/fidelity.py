@@ -6,10 +6,10 @@ the figures describe the models the sweeps use), then the closed-loop oracle fid
 (:mod:`reskill_bench.reskill.fidelity`) is measured on the model's demonstration task and on every task whose
 skills come from it.
 
-    python benchmarks/fidelity.py                               # default, small, released-recipe
-    python benchmarks/fidelity.py --profiles small --episodes 20 --out /tmp/fidelity.json
+    python experiments/fidelity.py                               # default, small, released-recipe
+    python experiments/fidelity.py --profiles small --episodes 20 --out /tmp/fidelity.json
 
-    python benchmarks/fidelity.py --demo-task fetch-hook --profiles default   # the hook skills
+    python experiments/fidelity.py --demo-task fetch-hook --profiles default   # the hook skills
 
 The file holds the block skills' (``fetch-place-multigoal``) default profile entry at its top level
 (``command``, ``profile``, ``dataset_episodes``, ``epochs``, ``train_minutes``, ``tasks``) and every other
@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     store = ArtifactStore(args.cache) if args.cache else ArtifactStore()
     out = Path(args.out)
     doc: dict[str, Any] = json.loads(out.read_text()) if out.exists() else {}
-    command = "python benchmarks/fidelity.py " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
+    command = "python experiments/fidelity.py " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
     for name in names:
         entry = {"command": command.strip(), **measure_profile(name, args.demo_task, args.episodes, args.seed, store,
                                                                {})}

@@ -1,46 +1,47 @@
 """The learnability ladder: does each method, as implemented here, learn where it must?
 
-Writes ``results/ladder/ladder.json``.
+Writes ``results/ladder/ladder.json``. The rungs' sweep specs are ``experiments/specs/ladder-*.yaml`` (``specs/``
+below); they are not shipped with the package, so ``--run`` passes them to ``reskill-bench sweep`` by path.
 
 Each rung is a measured claim with a fixed target; a missed rung stays in the file as missed, with what was
 measured. The rungs:
 
-1. skill fidelity (read from ``results/ladder/fidelity.json``, written by ``benchmarks/fidelity.py``): the
+1. skill fidelity (read from ``results/ladder/fidelity.json``, written by ``experiments/fidelity.py``): the
    default profile's skills, driven by a demonstrator oracle, keep >= 85 % of the demonstrators' success;
 2. ``reskill-no-residual`` on the no-shift control task ``fetch-push-control``: >= 60 % final success within
-   300k env steps (``sweeps/ladder-control.yaml``);
+   300k env steps (``specs/ladder-control.yaml``);
 3. ``reskill`` and ``reskill-no-residual`` on ``fetch-slippery-push``, 1M env steps: ReSkill's final-success
-   IQM >= 0.5, and ReSkill >= the no-residual ablation once the gate is open (``sweeps/ladder-slippery.yaml``);
+   IQM >= 0.5, and ReSkill >= the no-residual ablation once the gate is open (``specs/ladder-slippery.yaml``);
 4. the meaningful-skill ratio of the skills executed in the first 20k env steps of RL, flow prior against
    isotropic (``reskill-no-prior``), for the paper and the released skill configs
-   (``sweeps/ladder-meaningful.yaml``); the paper reports > 45 % against < 1 %.
+   (``specs/ladder-meaningful.yaml``); the paper reports > 45 % against < 1 %.
 
 Then one rung per baseline, on a task where the method is known to work, so a row that loses in a table
 says something about the method and not about a broken implementation:
 
-5. ``sac-her`` on ``fetch-push-stock``: >= 80 % final success within 1M env steps (``sweeps/ladder-sac.yaml``),
+5. ``sac-her`` on ``fetch-push-stock``: >= 80 % final success within 1M env steps (``specs/ladder-sac.yaml``),
    and, since a 1M trial costs 10-12 core-hours on a CPU, its figure on ``fetch-reach-stock`` within 20k
-   against >= 90 % of its own (``sweeps/ladder-sac-reach.yaml``): a broken SAC + HER fails that too;
-6. ``ppo`` on ``fetch-reach-stock`` (FetchReach-v4): >= 90 % within 200k (``sweeps/ladder-reach.yaml``), and its
-   figure on the dense-reward twin ``fetch-reach-dense-stock`` (``sweeps/ladder-reach-dense.yaml``);
+   against >= 90 % of its own (``specs/ladder-sac-reach.yaml``): a broken SAC + HER fails that too;
+6. ``ppo`` on ``fetch-reach-stock`` (FetchReach-v4): >= 90 % within 200k (``specs/ladder-reach.yaml``), and its
+   figure on the dense-reward twin ``fetch-reach-dense-stock`` (``specs/ladder-reach-dense.yaml``);
 7. ``hac`` on ``fetch-reach-stock``: >= 90 % within 100k, and its figure on ``fetch-push-control``
-   (``sweeps/ladder-hac.yaml``);
+   (``specs/ladder-hac.yaml``);
 8. ``spirl`` and 9. ``parrot`` on ``fetch-push-control``: >= 50 % within 300k, from rung 2's demonstrations
-   and artifact profile (``sweeps/ladder-baselines.yaml``);
+   and artifact profile (``specs/ladder-baselines.yaml``);
 10. the BC policy alone (``bc-finetune`` at step 0) on ``fetch-place-multigoal``: >= 80 % of the
-    demonstrators' success there (``sweeps/ladder-bc.yaml``; the demonstrators' figure from rung 1's file);
+    demonstrators' success there (``specs/ladder-bc.yaml``; the demonstrators' figure from rung 1's file);
 11. ``bc-finetune`` at step 0 on ``fetch-slippery-push``: >= 20 % and >= twice scratch SAC's step-0 figure;
-12. ``scripted`` on every task with a demonstrator (``sweeps/ladder-scripted.yaml``): >= 90 % on the
+12. ``scripted`` on every task with a demonstrator (``specs/ladder-scripted.yaml``): >= 90 % on the
     demonstration and control tasks, where the controllers were written to work; the downstream tasks'
     figures show what each shift does to them.
 
-    python benchmarks/ladder.py --run 2,4      # run (or resume) those rungs' sweeps, then write the file
-    python benchmarks/ladder.py --run 8        # rungs sharing a sweep (8, 9) run it once
-    python benchmarks/ladder.py                # only read what is in results/ladder/ and write the file
+    python experiments/ladder.py --run 2,4      # run (or resume) those rungs' sweeps, then write the file
+    python experiments/ladder.py --run 8        # rungs sharing a sweep (8, 9) run it once
+    python experiments/ladder.py                # only read what is in results/ladder/ and write the file
 
 Sweeps resume: complete trials are skipped, so a rung can be run in pieces across sessions.
 
-Rungs 5, 9 and 11 are measured again on the SAC-based methods' SBX backend (``sweeps/ladder-sbx-*.yaml``,
+Rungs 5, 9 and 11 are measured again on the SAC-based methods' SBX backend (``specs/ladder-sbx-*.yaml``,
 ``--run 5,9,11 --sbx``; docs/performance.md): each rung's ``sbx`` entry, with whether it lies within the SB3
 figure's CI. The rung's own verdict stays SB3's.
 """
@@ -58,6 +59,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 LADDER = ROOT / "results" / "ladder"
+#: the rungs' sweep specs (not shipped with the package: run by file path, ``--run``)
+SPECS = ROOT / "experiments" / "specs"
 SWEEPS = {2: "ladder-control", 3: "ladder-slippery", 4: "ladder-meaningful", 5: "ladder-sac", 6: "ladder-reach",
           7: "ladder-hac", 8: "ladder-baselines", 9: "ladder-baselines", 10: "ladder-bc", 11: "ladder-bc",
           12: "ladder-scripted"}
@@ -102,7 +105,7 @@ def rung_fidelity() -> dict[str, Any]:
                             "target": FIDELITY_TARGET, "source": "results/ladder/fidelity.json"}
     if not path.exists():
         return {**rung, "measured": None, "ci": None, "seeds": None, "env_steps": 0, "passed": False,
-                "note": "not measured: run benchmarks/fidelity.py"}
+                "note": "not measured: run experiments/fidelity.py"}
     doc = json.loads(path.read_text())
     t = doc["tasks"]["fetch-place-multigoal"]
     rung = {**rung, "measured": t["ratio"], "ci": t["ratio_ci"], "seeds": 1, "episodes": t["episodes"],
@@ -198,10 +201,6 @@ def _partial(sweep: str, runs, label: str, task: str) -> list[dict[str, Any]]:
     return out
 
 
-def _budget(info, default: int) -> int:
-    return int(info.env_steps) if info else default
-
-
 def rung_final(k: int, method: str, task: str, target: float, steps: int, why: str) -> dict[str, Any]:
     """A baseline's rung: final-success IQM over seeds (evaluation at ``steps``) against ``target``."""
     info, runs = _runs(SWEEPS[k])
@@ -211,10 +210,10 @@ def rung_final(k: int, method: str, task: str, target: float, steps: int, why: s
     rung = {"rung": k, "name": f"{method} on {task}: final success within {steps:,} env steps",
             "method": method, "task": task, "target": target, "measured": m, "ci": ci, "seeds": int(len(vals)),
             "env_steps": steps, "statistic": "IQM over seeds of the success rate evaluated at env_steps",
-            "per_seed": vals.tolist(), "why_this_task": why, "sweep": f"sweeps/{SWEEPS[k]}.yaml",
+            "per_seed": vals.tolist(), "why_this_task": why, "sweep": f"experiments/specs/{SWEEPS[k]}.yaml",
             "passed": bool(len(vals) >= 2 and m >= target)}
     if not len(vals):
-        rung["note"] = f"not measured: run python benchmarks/ladder.py --run {k}"
+        rung["note"] = f"not measured: run python experiments/ladder.py --run {k}"
         partial = _partial(SWEEPS[k], runs, method, task)
         if partial:
             rung["partial"] = partial
@@ -232,7 +231,7 @@ def _second_figure(sweep: str, method: str, task: str, steps: int, target: float
     vals = _success_at(runs, method, task, steps)
     m, ci = _iqm_ci(vals)
     figure = {"task": task, "measured": m, "ci": ci, "per_seed": vals.tolist(), "env_steps": steps,
-              "target": target, "sweep": f"sweeps/{sweep}.yaml"}
+              "target": target, "sweep": f"experiments/specs/{sweep}.yaml"}
     if target is not None:
         figure["passed"] = bool(len(vals) >= 2 and m >= target)
         if not len(vals):
@@ -297,7 +296,7 @@ def rung_bc_alone() -> dict[str, Any]:
             "measured": ratio, "ci": [c / demo for c in ci] if demo else None, "seeds": int(len(vals)),
             "env_steps": 0, "statistic": "step-0 success IQM over seeds / the demonstrators' success",
             "bc_success": m, "bc_success_ci": ci, "per_seed": vals.tolist(), "demonstrator_success": demo,
-            "demonstrator_source": "results/ladder/fidelity.json", "sweep": f"sweeps/{SWEEPS[10]}.yaml",
+            "demonstrator_source": "results/ladder/fidelity.json", "sweep": f"experiments/specs/{SWEEPS[10]}.yaml",
             "passed": bool(len(vals) >= 2 and ratio >= 0.8)}
 
 
@@ -311,14 +310,14 @@ def rung_bc_slippery() -> dict[str, Any]:
     sbx = _step0(sbx_runs, "bc-finetune-sbx", "fetch-slippery-push")
     sbx_m, sbx_ci = _iqm_ci(sbx)
     sbx_figure = _beside({"task": "fetch-slippery-push", "measured": sbx_m, "ci": sbx_ci, "per_seed": sbx.tolist(),
-                          "env_steps": 0, "sweep": f"sweeps/{SBX_SWEEPS[11][0]}.yaml"}, ci)
+                          "env_steps": 0, "sweep": f"experiments/specs/{SBX_SWEEPS[11][0]}.yaml"}, ci)
     return {"rung": 11, "name": "bc-finetune at step 0 on the shifted task, against scratch SAC at step 0",
             "sbx": sbx_figure,
             "method": "bc-finetune (step 0)", "task": "fetch-slippery-push",
             "target": ">= 0.2 and >= 2 x scratch SAC's step-0 success", "measured": m, "ci": ci,
             "seeds": int(len(vals)), "env_steps": 0, "statistic": "step-0 success IQM over seeds",
             "per_seed": vals.tolist(), "scratch_sac_her": {"measured": s0, "per_seed": scratch.tolist()},
-            "sweep": f"sweeps/{SWEEPS[11]}.yaml",
+            "sweep": f"experiments/specs/{SWEEPS[11]}.yaml",
             "passed": bool(len(vals) >= 2 and len(scratch) and m >= 0.2 and m >= 2 * s0)}
 
 
@@ -341,7 +340,7 @@ def rung_scripted() -> dict[str, Any]:
             "seeds": min((len(v["per_seed"]) for v in per_task.values()), default=0), "env_steps": 0,
             "eval_episodes": int(info.eval_episodes) if info else None,
             "statistic": "success over the evaluation episodes, IQM over seeds", "per_task": per_task,
-            "sweep": f"sweeps/{SWEEPS[12]}.yaml", "passed": ok}
+            "sweep": f"experiments/specs/{SWEEPS[12]}.yaml", "passed": ok}
 
 
 def baseline_rungs() -> list[dict[str, Any]]:
@@ -378,7 +377,7 @@ def run_sweeps(rungs: list[int], sbx: bool = False) -> None:
     if sbx:  # the SBX backend's sweeps only: its extra may not be installed
         names = [n for k in rungs for n in SBX_SWEEPS.get(k, ())]
     for name in dict.fromkeys(names):  # each sweep once, in rung order
-        cmd = [sys.executable, "-m", "reskill_bench.cli", "sweep", str(ROOT / "sweeps" / f"{name}.yaml"),
+        cmd = [sys.executable, "-m", "reskill_bench.cli", "sweep", str(SPECS / f"{name}.yaml"),
                "--out", str(LADDER / name)]
         print("+", " ".join(cmd), flush=True)
         subprocess.run(cmd, check=True)
@@ -404,7 +403,7 @@ def main(argv: list[str] | None = None) -> int:
 
     ladder = [rung_fidelity(), rung_control(), rung_slippery(), rung_meaningful(), *baseline_rungs()]
     out = Path(args.out)
-    atomic_write_json(out, _json_safe({"command": "python benchmarks/ladder.py", "rungs": ladder}))
+    atomic_write_json(out, _json_safe({"command": "python experiments/ladder.py", "rungs": ladder}))
     for r in ladder:
         measured = r["measured"]
         text = json.dumps(measured) if isinstance(measured, dict) else _figure_text(measured)
