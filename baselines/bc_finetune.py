@@ -21,11 +21,11 @@ for SAC, none for PPO), and the two are separate artifacts. The exploration std 
 transitions (``sac.learning_starts``) come from the BC policy instead of SB3's uniform random actions, so the
 first experience the critic sees is the demonstrations' behaviour.
 
-Measured (``sweeps/ladder-bc.yaml``, ladder rungs 10 and 11; 100 fixed-seed episodes at env step 0, the
+Measured (``experiments/specs/ladder-bc.yaml``, ladder rungs 10 and 11; 100 fixed-seed episodes at env step 0, the
 default profile's 10,000 demonstrations, BC 40 epochs): the BC policy (``rl=sac``, tanh head) succeeds in 48 %
 of ``fetch-place-multigoal``'s episodes, whose demonstrators succeed in 95-100 %, and in 27 % of
 ``fetch-slippery-push``'s, where SAC from scratch succeeds in none. The demonstrations run to the horizon with
-the controllers holding the block, so the clone can learn to hold. ``benchmarks/bc_modes.py`` clones each
+the controllers holding the block, so the clone can learn to hold. ``experiments/bc_modes.py`` clones each
 demonstrator alone: the push / pick-and-place mixture is not what caps it (docs/methods.md).
 
 Settings: BC fields below (``bc_epochs=...``), ``sac.<field>`` / ``ppo.<field>`` for the RL learner (the
@@ -44,11 +44,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-from stable_baselines3 import PPO
 from torch import nn
 
 from reskill_bench.baselines import sac_backend
-from reskill_bench.baselines.sb3 import SB3PPOConfig, SB3SACConfig, SB3Agent
+from reskill_bench.baselines.sb3 import GridPPO, SB3Agent, SB3PPOConfig, SB3SACConfig
 from reskill_bench.errors import UserError, close_matches, unknown_name
 from reskill_bench.methods import ArtifactSettings, ArtifactSpec, Method
 from reskill_bench.settings import check_setting_names, validate_settings
@@ -249,7 +248,7 @@ class BCFinetuneSettings:
     rl: str = "sac"
     net_arch: list[int] = field(default_factory=lambda: [256, 256])
     # Its own epochs, never the artifact profile's skill_epochs: the 8 that suit the skill model left the clone
-    # at 0.17 of fetch-place-multigoal against 0.48 at 40 (benchmarks/bc_modes.py, docs/methods.md).
+    # at 0.17 of fetch-place-multigoal against 0.48 at 40 (experiments/bc_modes.py, docs/methods.md).
     bc_epochs: int = 40
     bc_lr: float = 1e-3
     bc_batch_size: int = 256
@@ -334,7 +333,7 @@ class BCFinetune(Method):
             model = sac_backend.build_sac(config.rl_config.backend, "MlpPolicy", env, seed, arch,
                                           config.rl_config.sac_kwargs(), warmup_from_policy=True)
         else:
-            model = PPO("MlpPolicy", env, seed=seed, device="cpu", verbose=0,
+            model = GridPPO("MlpPolicy", env, seed=seed, device="cpu", verbose=0,
                         policy_kwargs={"net_arch": arch, "activation_fn": torch.nn.ReLU}, **kw)
         load_into_sb3(model, policy, rl, config.method.log_std_init)
         return BCAgent(model, rl, env.unwrapped.skill_state)

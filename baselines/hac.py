@@ -46,6 +46,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from reskill_bench.agents.nets import mlp
+from reskill_bench.agents.replay import ReplayBuffer
 from reskill_bench.errors import UserError
 from reskill_bench.methods import Method
 
@@ -81,40 +83,10 @@ def subgoal_bounds(env) -> tuple[np.ndarray, np.ndarray]:
 FIELDS = ("obs", "goal", "action", "reward", "next_obs", "done")
 
 
-class ReplayBuffer:
-    """A ring buffer of goal-conditioned transitions (obs, goal, action, reward, next_obs, done)."""
-
-    def __init__(self, capacity: int, obs_dim: int, goal_dim: int, action_dim: int):
-        self.capacity = int(capacity)
-        dims = {"obs": obs_dim, "goal": goal_dim, "action": action_dim, "reward": 1, "next_obs": obs_dim, "done": 1}
-        self.data = {k: np.zeros((self.capacity, d), np.float32) for k, d in dims.items()}
-        self.pos, self.size = 0, 0
-
-    def add(self, batch: dict[str, np.ndarray]) -> None:
-        n = len(batch["obs"])
-        for i in range(n):  # per-row ring writes; batches are a few hundred rows per episode
-            j = self.pos
-            for k in FIELDS:
-                self.data[k][j] = np.reshape(batch[k][i], -1)
-            self.pos = (self.pos + 1) % self.capacity
-            self.size = min(self.size + 1, self.capacity)
-
-    def sample(self, n: int, rng: np.random.Generator) -> dict[str, torch.Tensor]:
-        idx = rng.integers(0, self.size, size=n)
-        return {k: torch.from_numpy(v[idx]) for k, v in self.data.items()}
-
-    def state_dict(self) -> dict[str, Any]:
-        return {"pos": self.pos, "size": self.size,
-                **{k: torch.from_numpy(v[: self.size].copy()) for k, v in self.data.items()}}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        size = int(state["size"])
-        if size > self.capacity or state["obs"].shape[1:] != self.data["obs"].shape[1:]:
-            raise ValueError(f"replay buffer of {size} x {tuple(state['obs'].shape[1:])} does not fit "
-                             f"capacity {self.capacity} x {self.data['obs'].shape[1:]}")
-        for k in FIELDS:
-            self.data[k][:size] = state[k].numpy()
-        self.pos, self.size = int(state["pos"]), size
+def replay_buffer(capacity: int, obs_dim: int, goal_dim: int, action_dim: int) -> ReplayBuffer:
+    """A level's ring buffer of goal-conditioned transitions (obs, goal, action, reward, next_obs, done)."""
+    dims = {"obs": obs_dim, "goal": goal_dim, "action": action_dim, "reward": 1, "next_obs": obs_dim, "done": 1}
+    return ReplayBuffer(capacity, {k: (dims[k],) for k in FIELDS})
 
 
 def _stack(rows: list[dict[str, Any]]) -> dict[str, np.ndarray]:
@@ -178,16 +150,6 @@ def penalty_transition(obs, subgoal, next_obs, goal, H: int) -> dict[str, Any]:
 # -------------------------------------------------------------------------------------------------
 # One level: goal-conditioned DDPG with a bounded critic
 # -------------------------------------------------------------------------------------------------
-def mlp(inp: int, out: int, hidden: int, layers: int) -> nn.Sequential:
-    mods: list[nn.Module] = []
-    last = inp
-    for _ in range(layers):
-        mods += [nn.Linear(last, hidden), nn.ReLU()]
-        last = hidden
-    mods.append(nn.Linear(last, out))
-    return nn.Sequential(*mods)
-
-
 class Level(nn.Module):
     """DDPG for one level: actor (obs, goal) -> tanh-bounded action; critic (obs, goal, action) in [-H, 0]."""
 
@@ -195,8 +157,9 @@ class Level(nn.Module):
                  config: HACConfig):
         super().__init__()
         action_dim = len(action_low)
-        self.actor = mlp(obs_dim + goal_dim, action_dim, config.hidden, config.layers)
-        self.critic = mlp(obs_dim + goal_dim + action_dim, 1, config.hidden, config.layers)
+        hidden = [config.hidden] * config.layers
+        self.actor = mlp([obs_dim + goal_dim, *hidden, action_dim])
+        self.critic = mlp([obs_dim + goal_dim + action_dim, *hidden, 1])
         self.register_buffer("a_centre", torch.as_tensor((action_high + action_low) / 2, dtype=torch.float32))
         self.register_buffer("a_half", torch.as_tensor((action_high - action_low) / 2, dtype=torch.float32))
         self.H, self.gamma, self.critic_bound = H, config.gamma, config.critic_bound
@@ -282,8 +245,8 @@ class HACAgent:
         self.low = Level(self.obs_dim, self.sub_dim, act.low.astype(np.float32), act.high.astype(np.float32),
                          self.H, config)
         self.high = Level(self.obs_dim, goal_dim, self.sub_low, self.sub_high, self.H, config)
-        self.buffers = [ReplayBuffer(config.buffer_size, self.obs_dim, self.sub_dim, act.shape[0]),
-                        ReplayBuffer(config.buffer_size, self.obs_dim, goal_dim, self.sub_dim)]
+        self.buffers = [replay_buffer(config.buffer_size, self.obs_dim, self.sub_dim, act.shape[0]),
+                        replay_buffer(config.buffer_size, self.obs_dim, goal_dim, self.sub_dim)]
         self.rng = np.random.default_rng(seed)
         self.env_steps, self.episodes, self.updates = 0, 0, 0
         self._rollout: Generator[None, None, None] | None = None
@@ -352,7 +315,7 @@ class HACAgent:
                         break
                     yield
                 hit = self.reached(lo_next[-1], subgoal)
-                self.buffers[0].add(_stack(low_level_transitions(
+                self.buffers[0].extend(_stack(low_level_transitions(
                     np.asarray(lo_obs), np.asarray(lo_act), np.asarray(lo_next), subgoal,
                     cfg.subgoal_threshold, cfg.n_hindsight_goals, self.rng)))
                 step = {"obs": o, "subgoal": subgoal, "next_obs": lo_next[-1],
@@ -365,7 +328,7 @@ class HACAgent:
                 yield
             rows = high_level_transitions(high_steps, goal, self.env.unwrapped.goal_reached,
                                           cfg.n_hindsight_goals, self.rng) + penalties
-            self.buffers[1].add(_stack(rows))
+            self.buffers[1].extend(_stack(rows))
             self.episodes += 1
             self._train()
             yield

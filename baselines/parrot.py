@@ -24,7 +24,6 @@ resumed run restarts the current training episode).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import time
@@ -40,10 +39,10 @@ import zuko
 from torch import Tensor, nn
 from torch.nn import functional as F
 
+from reskill_bench.agents.nets import ModelConfig, fit_state_normalizer, load_model, save_model
 from reskill_bench.baselines import sac_backend
 from reskill_bench.baselines.sb3 import SB3SACConfig, SB3Agent, flat_obs
 from reskill_bench.errors import UserError
-from reskill_bench.io import atomic_torch_save, load_checkpoint
 from reskill_bench.methods import ArtifactSettings, ArtifactSpec, Method
 
 FLOW_KIND = "parrot-flow"
@@ -51,7 +50,6 @@ FLOW_FILE = "flow.pt"
 #: bump when the flow recipe's output changes for the same (dataset, config)
 RECIPE_VERSION = 1
 CHECKPOINT_FORMAT = "reskill-bench/parrot-flow"
-_MIN_STD = 1e-4
 _OBS_CLIP = 10.0
 
 
@@ -59,7 +57,7 @@ _OBS_CLIP = 10.0
 # Configuration
 # -------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class ParrotFlowConfig:
+class ParrotFlowConfig(ModelConfig):
     """Everything that determines a trained PARROT flow (its artifact key)."""
 
     layers: int = 4
@@ -71,13 +69,6 @@ class ParrotFlowConfig:
     dither: float = 0.1  # std of the dequantisation noise added to atanh(a)
     val_fraction: float = 0.1
     seed: int = 0
-
-    def to_dict(self) -> dict[str, Any]:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> ParrotFlowConfig:
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
 
 
 @dataclass
@@ -143,12 +134,8 @@ class ParrotFlow(nn.Module):
         self.flow = zuko.flows.RealNVP(action_dim, context=state_dim, transforms=config.layers,
                                        hidden_features=tuple(config.hidden))
 
-    @torch.no_grad()
     def fit_normalizer(self, states: Tensor) -> None:
-        flat = states.reshape(-1, self.state_dim).double()
-        std = flat.std(0)
-        self.state_mean.copy_(flat.mean(0).float())
-        self.state_std.copy_(torch.where(std < _MIN_STD, torch.ones_like(std), std).float())
+        fit_state_normalizer(self, states)
 
     def dist(self, s: Tensor):
         """The flow's distribution of the pre-squash u given raw skill states ``s [B, ds]``."""
@@ -184,25 +171,12 @@ class ParrotFlow(nn.Module):
 
 def save_flow(flow: ParrotFlow, path: Path, meta: Mapping[str, Any] | None = None) -> None:
     """Atomic, tensor-only checkpoint (loads with ``weights_only=True``)."""
-    payload = {"format": CHECKPOINT_FORMAT, "version": RECIPE_VERSION, "config": flow.config.to_dict(),
-               "state_dim": flow.state_dim, "action_dim": flow.action_dim,
-               "state_dict": {k: v.detach().cpu() for k, v in flow.state_dict().items()}, "meta": dict(meta or {})}
-    atomic_torch_save(payload, path)
+    save_model(flow, path, CHECKPOINT_FORMAT, RECIPE_VERSION, meta)
 
 
 def load_flow(path: str | os.PathLike) -> ParrotFlow:
     """A frozen :class:`ParrotFlow` in eval mode from a checkpoint file or its artifact directory."""
-    path = Path(path)
-    if path.is_dir():
-        path = path / FLOW_FILE
-    payload = load_checkpoint(path, CHECKPOINT_FORMAT, "PARROT flow")
-    flow = ParrotFlow(ParrotFlowConfig.from_dict(payload["config"]), payload["state_dim"], payload["action_dim"])
-    flow.load_state_dict(payload["state_dict"])
-    flow.meta = dict(payload.get("meta") or {})
-    flow.eval()
-    for p in flow.parameters():
-        p.requires_grad_(False)
-    return flow
+    return load_model(path, ParrotFlow, ParrotFlowConfig, CHECKPOINT_FORMAT, "PARROT flow", FLOW_FILE)
 
 
 @torch.no_grad()

@@ -3,7 +3,8 @@
 They learn from scratch on the downstream task, the "no skills" rows of the results tables. The agent
 wraps an SB3 model behind the harness's agent interface; checkpoints hold state dicts and tensors only
 (loadable with ``torch.load(weights_only=True)``), never SB3's pickled zip. A resumed run restarts the
-current training episode (the env's mid-episode state is not checkpointed); SAC's replay buffer is kept.
+current training episode (the env's mid-episode state is not checkpointed); SAC's replay buffer is kept, and so
+is the part of a PPO rollout collected before an evaluation cut it (:class:`GridPPO`).
 SAC's update can run on SBX instead (``backend=sbx``, :mod:`reskill_bench.baselines.sac_backend`).
 """
 
@@ -18,6 +19,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3 import PPO
+from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger
 
@@ -52,9 +54,37 @@ class _Progress(BaseCallback):
         return bool(self.fn(self.model.num_timesteps))
 
 
+class _PartialRollouts(RolloutBuffer):
+    """SB3's rollout buffer, kept (not reset) while a rollout is only partly collected."""
+
+    def reset(self) -> None:
+        if self.full or self.pos == 0:
+            super().reset()
+
+
+class GridPPO(PPO):
+    """SB3 PPO whose ``learn(n)`` stops after exactly ``n`` more env steps, mid-rollout if need be; the next
+    call fills the same rollout on. So the runner evaluates it at the spec's grid (multiples of ``eval_every``)
+    like every other method, while its updates still fall every ``n_steps`` env steps, where an uninterrupted
+    run's do: the training is the same env step for env step."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, rollout_buffer_class=_PartialRollouts, **kwargs)
+
+    def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
+        done = 0 if rollout_buffer.full else rollout_buffer.pos  # steps of a rollout an earlier call began
+        to_target = -(-(self._total_timesteps - self.num_timesteps) // env.num_envs)  # this learn()'s target
+        complete = super().collect_rollouts(env, callback, rollout_buffer,
+                                            min(n_rollout_steps - done, max(to_target, 1)))
+        return complete and rollout_buffer.full  # a partial rollout ends learn() without an update
+
+
 def _rng_state() -> dict[str, Any]:
     return {"torch": torch.get_rng_state(), "numpy": torch.from_numpy(
         np.frombuffer(np.random.get_state()[1].tobytes(), dtype=np.uint8).copy())}
+
+
+_ROLLOUT_ARRAYS = ("observations", "actions", "rewards", "episode_starts", "values", "log_probs")
 
 
 class SB3Agent:
@@ -73,8 +103,8 @@ class SB3Agent:
 
     def learn(self, env_steps: int, callback: Callable[[int], bool] | None = None) -> None:
         start = self.model.num_timesteps
-        # PPO trains in whole rollouts, so it may run past `env_steps` by up to one rollout: the runner reads
-        # `env_steps` back and reports the true count.
+        # SB3's own PPO trains in whole rollouts, so it may run past `env_steps` by up to one rollout (the runner
+        # reads `env_steps` back and reports the true count); GridPPO stops at `env_steps`.
         self.model.learn(env_steps, reset_num_timesteps=False, callback=_Progress(callback, start),
                          progress_bar=False)
         log = self.model.logger.name_to_value
@@ -134,6 +164,11 @@ class SB3Agent:
             "num_timesteps": self.model.num_timesteps, "n_updates": self.model._n_updates,
             "episode_num": self.model._episode_num, "rng": _rng_state(),
         }
+        if isinstance(self.model, GridPPO):  # the rollout a grid point cut, to be filled on after a resume
+            buf = self.model.rollout_buffer
+            n = 0 if buf.full else buf.pos
+            state["rollout"] = {"pos": n, **{k: torch.from_numpy(np.ascontiguousarray(getattr(buf, k)[:n]))
+                                             for k in _ROLLOUT_ARRAYS}}
         if self.kind == "sac":
             buf = self.model.replay_buffer
             n = buf.buffer_size if buf.full else buf.pos
@@ -148,6 +183,13 @@ class SB3Agent:
         self.model._n_updates = int(state["n_updates"])
         self.model._episode_num = int(state["episode_num"])
         torch.set_rng_state(state["rng"]["torch"])
+        if isinstance(self.model, GridPPO):  # checkpoints from before GridPPO have no "rollout"
+            buf, saved = self.model.rollout_buffer, state.get("rollout", {"pos": 0})
+            RolloutBuffer.reset(buf)
+            n = int(saved["pos"])
+            for k in _ROLLOUT_ARRAYS if n else ():
+                getattr(buf, k)[:n] = saved[k].numpy()
+            buf.pos = n
         if self.kind == "sac":
             buf, saved = self.model.replay_buffer, state["buffer"]
             for k in ("observations", "next_observations", "actions", "rewards", "dones", "timeouts"):
@@ -212,8 +254,8 @@ class SB3PPO(Method):
     def build_agent(self, task, config: SB3PPOConfig, seed, artifacts, env_fn):
         kw = asdict(config)
         arch = kw.pop("net_arch")
-        model = PPO("MlpPolicy", FlatGoalObs(env_fn()), seed=seed, device="cpu", verbose=0,
-                    policy_kwargs={"net_arch": arch, "activation_fn": torch.nn.ReLU}, **kw)
+        model = GridPPO("MlpPolicy", FlatGoalObs(env_fn()), seed=seed, device="cpu", verbose=0,
+                        policy_kwargs={"net_arch": arch, "activation_fn": torch.nn.ReLU}, **kw)
         return SB3Agent(model, "ppo")
 
 

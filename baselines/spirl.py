@@ -35,7 +35,8 @@ import torch
 from torch import Tensor, nn
 from torch.nn import functional as F
 
-from reskill_bench.agents.nets import mlp
+from reskill_bench.agents.nets import frozen, mlp
+from reskill_bench.agents.replay import ReplayBuffer
 from reskill_bench.agents.skill_agent import SkillAgent
 from reskill_bench.baselines.spirl_model import (
     MODEL_KIND, RECIPE_VERSION, SpirlModel, SpirlSkillConfig, build_spirl_model, gaussian_kl, load_spirl_model,
@@ -106,45 +107,6 @@ class SpirlConfig:
 # -------------------------------------------------------------------------------------------------
 # The agent: SAC in z space with a KL to the prior
 # -------------------------------------------------------------------------------------------------
-class ReplayBuffer:
-    """Skill transitions (s_0, z, R, s_H, terminated) in preallocated arrays; normalised states."""
-
-    KEYS = ("s", "z", "r", "s2", "d")
-
-    def __init__(self, ds: int, dz: int, capacity: int):
-        self.capacity = int(capacity)
-        self.data = {"s": np.zeros((capacity, ds), np.float32), "z": np.zeros((capacity, dz), np.float32),
-                     "r": np.zeros(capacity, np.float32), "s2": np.zeros((capacity, ds), np.float32),
-                     "d": np.zeros(capacity, np.float32)}
-        self.pos, self.full = 0, False
-
-    def __len__(self) -> int:
-        return self.capacity if self.full else self.pos
-
-    def add(self, s, z, r, s2, d) -> None:
-        for k, v in zip(self.KEYS, (s, z, r, s2, d)):
-            self.data[k][self.pos] = v
-        self.pos = (self.pos + 1) % self.capacity
-        self.full = self.full or self.pos == 0
-
-    def sample(self, n: int, generator: torch.Generator) -> dict[str, Tensor]:
-        idx = torch.randint(len(self), (n,), generator=generator).numpy()
-        return {k: torch.from_numpy(v[idx]) for k, v in self.data.items()}
-
-    def state_dict(self) -> dict[str, Any]:
-        n = len(self)
-        return {"pos": self.pos, "full": self.full, **{k: torch.from_numpy(v[:n].copy()) for k, v in self.data.items()}}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        for k in self.KEYS:
-            arr = state[k].numpy()
-            if arr.shape[1:] != self.data[k].shape[1:] or len(arr) > self.capacity:
-                raise ValueError(f"saved replay buffer field {k} has shape {tuple(arr.shape)}, this agent's "
-                                 f"buffer holds {self.capacity} x {self.data[k].shape[1:]}")
-            self.data[k][:len(arr)] = arr
-        self.pos, self.full = int(state["pos"]), bool(state["full"])
-
-
 class SpirlAgent(SkillAgent):
     """SPiRL's downstream learner on one training env; implements :class:`reskill_bench.agents.base.Agent`."""
 
@@ -157,9 +119,7 @@ class SpirlAgent(SkillAgent):
     def __init__(self, env_fn: Callable[[], Any], model: SpirlModel, config: SpirlConfig, seed: int):
         self.config, self.seed = config, int(seed)
         self.env = env_fn()
-        self.model = model.eval()
-        for p in self.model.parameters():
-            p.requires_grad_(False)
+        self.model = frozen(model)
         self.H, self.ds, self.dz, self.da = model.horizon, model.state_dim, model.z_dim, model.action_dim
         if self.env.action_space.shape != (self.da,):
             raise ValueError(f"the skill model decodes {self.da}-d actions, "
@@ -180,7 +140,9 @@ class SpirlAgent(SkillAgent):
         self.pi_opt = torch.optim.Adam(self.policy.parameters(), lr=config.lr)
         self.q_opt = torch.optim.Adam([*self.q1.parameters(), *self.q2.parameters()], lr=config.lr)
         self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=config.alpha_lr)
-        self.buffer = ReplayBuffer(self.ds, self.dz, config.buffer_size)
+        # skill transitions (s_0, z, R, s_H, terminated), states normalised
+        self.buffer = ReplayBuffer(config.buffer_size, {"s": (self.ds,), "z": (self.dz,), "r": (), "s2": (self.ds,),
+                                                        "d": ()})
         self.transitions = self.updates = 0
         self._stats: dict[str, float] = {}
         self._init_episodes()
@@ -230,7 +192,7 @@ class SpirlAgent(SkillAgent):
         if not (episode_end or sk.t >= self.H):
             return
         # the skill ended: one transition; a time-limit cut is not terminal (its future is bootstrapped)
-        self.buffer.add(sk.s0_in, sk.z, sk.reward, self._s_in, float(terminated))
+        self.buffer.add({"s": sk.s0_in, "z": sk.z, "r": sk.reward, "s2": self._s_in, "d": float(terminated)})
         self.transitions += 1
         self.skill = self.SKILL_CLASS()
         if episode_end:

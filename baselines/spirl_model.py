@@ -12,7 +12,6 @@ learns skills from the same demonstrations (the dataset is the same artifact ReS
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import time
 from collections.abc import Mapping
@@ -23,9 +22,9 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
+from reskill_bench.agents.nets import ModelConfig, fit_state_normalizer, load_model, save_model
 from reskill_bench.agents.nets import mlp as _mlp
 from reskill_bench.errors import UserError
-from reskill_bench.io import atomic_torch_save, load_checkpoint
 
 MODEL_KIND = "spirl-model"
 MODEL_FILE = "model.pt"
@@ -33,12 +32,11 @@ MODEL_FILE = "model.pt"
 RECIPE_VERSION = 1
 CHECKPOINT_FORMAT = "reskill-bench/spirl-model"
 _LOG_STD_RANGE = (-10.0, 2.0)
-_MIN_STD = 1e-4  # constant state dims: shift, do not scale
 _OBS_CLIP = 10.0  # normalised inputs clipped (a shifted downstream task may leave the data's range)
 
 
 @dataclass(frozen=True)
-class SpirlSkillConfig:
+class SpirlSkillConfig(ModelConfig):
     """Everything that determines a trained SPiRL skill model (its artifact key)."""
 
     horizon: int = 10
@@ -54,13 +52,6 @@ class SpirlSkillConfig:
     epochs: int = 200
     val_fraction: float = 0.1
     seed: int = 0
-
-    def to_dict(self) -> dict[str, Any]:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> SpirlSkillConfig:
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
 
 
 # -------------------------------------------------------------------------------------------------
@@ -103,12 +94,8 @@ class SpirlModel(nn.Module):
         self.decoder = _mlp([dz + ds, *config.decoder_hidden, da])
         self.prior = GaussianHead(ds, dz, config.prior_layers, config.prior_hidden)
 
-    @torch.no_grad()
     def fit_normalizer(self, states: Tensor) -> None:
-        flat = states.reshape(-1, self.state_dim).double()
-        std = flat.std(0)
-        self.state_mean.copy_(flat.mean(0).float())
-        self.state_std.copy_(torch.where(std < _MIN_STD, torch.ones_like(std), std).float())
+        fit_state_normalizer(self, states)
 
     def normalize(self, s: Tensor) -> Tensor:
         return ((s - self.state_mean) / self.state_std).clamp(-_OBS_CLIP, _OBS_CLIP)
@@ -146,25 +133,12 @@ class SpirlModel(nn.Module):
 
 def save_spirl_model(model: SpirlModel, path: Path, meta: Mapping[str, Any] | None = None) -> None:
     """Atomic, tensor-only checkpoint (loads with ``weights_only=True``)."""
-    payload = {"format": CHECKPOINT_FORMAT, "version": RECIPE_VERSION, "config": model.config.to_dict(),
-               "state_dim": model.state_dim, "action_dim": model.action_dim,
-               "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()}, "meta": dict(meta or {})}
-    atomic_torch_save(payload, path)
+    save_model(model, path, CHECKPOINT_FORMAT, RECIPE_VERSION, meta)
 
 
 def load_spirl_model(path: str | os.PathLike) -> SpirlModel:
     """A frozen :class:`SpirlModel` in eval mode from a checkpoint file or its artifact directory."""
-    path = Path(path)
-    if path.is_dir():
-        path = path / MODEL_FILE
-    payload = load_checkpoint(path, CHECKPOINT_FORMAT, "SPiRL model")
-    model = SpirlModel(SpirlSkillConfig.from_dict(payload["config"]), payload["state_dim"], payload["action_dim"])
-    model.load_state_dict(payload["state_dict"])
-    model.meta = dict(payload.get("meta") or {})
-    model.eval()
-    for p in model.parameters():
-        p.requires_grad_(False)
-    return model
+    return load_model(path, SpirlModel, SpirlSkillConfig, CHECKPOINT_FORMAT, "SPiRL model", MODEL_FILE)
 
 
 @torch.no_grad()

@@ -213,17 +213,3 @@ def check_output_file(path: str | os.PathLike, what: str = "--out") -> Path:
     if p.exists() and not _writable(p.parent):
         raise UserError(f"{what} {p}: its directory {p.parent} is not writable")
     return p
-
-
-def check_input_file(path: str | os.PathLike, what: str) -> Path:
-    """An existing, readable regular file (not a directory), else a UserError naming it."""
-    p = Path(path).expanduser()
-    if not str(path).strip():
-        raise UserError(f"{what} is empty; give a file")
-    if not p.exists():
-        raise UserError(f"{what} {p} does not exist")
-    if p.is_dir():
-        raise UserError(f"{what} {p} is a directory, not a file")
-    if not os.access(p, os.R_OK):
-        raise UserError(f"{what} {p} is not readable")
-    return p

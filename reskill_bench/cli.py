@@ -41,13 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"reskill-bench {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="VERB")
     for name in COMMANDS:
-        try:
-            module = importlib.import_module(f"reskill_bench.commands.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"reskill_bench.commands.{name}":
-                continue  # verb not built yet
-            raise
-        module.register(subparsers)
+        importlib.import_module(f"reskill_bench.commands.{name}").register(subparsers)
     return parser
 
 

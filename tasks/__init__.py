@@ -38,11 +38,5 @@ def load_suites() -> None:
     _fetch.register()
 
 
-def register_gym_ids() -> None:
-    """Register every suite's tasks (and demonstrators) and so their Gymnasium ids (called on
-    ``import reskill_bench``)."""
-    load_suites()
-
-
 __all__ = ["ROLES", "Shift", "TaskSpec", "get_task", "list_tasks", "load_suites", "make_task", "register_task",
-           "register_gym_ids", "split_variant", "variant_name"]
+           "split_variant", "variant_name"]

@@ -1,5 +1,6 @@
-"""sac-her and bc-finetune: build, train a few hundred steps on a downstream task, checkpoint and resume;
-HER's buffer survives a checkpoint; BC's loss falls and its weights are what the fine-tuned actor starts from."""
+"""ppo, sac-her and bc-finetune: build, train a few hundred steps on a downstream task, checkpoint and resume;
+PPO evaluates on the spec's grid yet trains as stock SB3 PPO does; HER's buffer survives a checkpoint; BC's
+loss falls and its weights are what the fine-tuned actor starts from."""
 
 from __future__ import annotations
 
@@ -47,6 +48,65 @@ def roundtrip(state: dict) -> dict:
     torch.save(state, buf)
     buf.seek(0)
     return torch.load(buf, weights_only=True)
+
+
+# -- ppo ---------------------------------------------------------------------------------------------
+PPO_FAST = {"n_steps": 64, "batch_size": 32, "n_epochs": 2, "net_arch": [16, 16]}
+
+
+def test_ppo_stops_on_the_grid_and_trains_as_in_whole_rollouts():
+    """learn(n) stops after exactly n env steps, mid-rollout; the next call fills that rollout on. So its
+    updates, and its weights, are those of stock SB3 PPO trained in one go, evaluations in between or not."""
+    from dataclasses import asdict
+
+    from stable_baselines3 import PPO
+
+    from reskill_bench.baselines.sb3 import FlatGoalObs, SB3Agent
+    from reskill_bench.runner import evaluate
+
+    task, method = get_task("fetch-slippery-push"), get_method("ppo")
+    cfg = method.make_config(PPO_FAST)
+    grid = method.build_agent(task, cfg, 0, {}, task.make)
+    steps = []
+    for n in (100, 100, 56):  # 100 = one rollout of 64 and 36 steps of the next
+        grid.learn(n)
+        steps.append(grid.env_steps)
+        evaluate(grid, task.make(), 1)
+    assert steps == [100, 200, 256]
+    kw = asdict(cfg)
+    arch = kw.pop("net_arch")
+    stock = SB3Agent(PPO("MlpPolicy", FlatGoalObs(task.make()), seed=0, device="cpu", verbose=0,
+                         policy_kwargs={"net_arch": arch, "activation_fn": torch.nn.ReLU}, **kw), "ppo")
+    stock.learn(256)
+    assert grid.model._n_updates == stock.model._n_updates == 4 * PPO_FAST["n_epochs"]
+    a, b = grid.model.policy.state_dict(), stock.model.policy.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a) and grid.metrics() == stock.metrics()
+
+
+def test_ppo_checkpoint_keeps_the_partial_rollout():
+    task, method = get_task("fetch-slippery-push"), get_method("ppo")
+    cfg = method.make_config(PPO_FAST)
+    a = method.build_agent(task, cfg, 0, {}, task.make)
+    a.learn(100)
+    b = method.build_agent(task, cfg, 0, {}, task.make)
+    b.load_state_dict(roundtrip(a.state_dict()))
+    ra, rb = a.model.rollout_buffer, b.model.rollout_buffer
+    assert rb.pos == ra.pos == 36 and not rb.full
+    for k in ("observations", "actions", "rewards", "episode_starts", "values", "log_probs"):
+        np.testing.assert_array_equal(getattr(rb, k)[:36], getattr(ra, k)[:36])
+    b.learn(28)  # completes the second rollout: its update falls at 128 env steps, as without the resume
+    assert b.env_steps == 128 and b.model._n_updates == 2 * PPO_FAST["n_epochs"]
+    old = {k: v for k, v in a.state_dict().items() if k != "rollout"}  # a checkpoint from before GridPPO
+    c = method.build_agent(task, cfg, 0, {}, task.make)
+    c.load_state_dict(roundtrip(old))
+    assert c.model.rollout_buffer.pos == 0 and c.env_steps == 100
+
+
+def test_ppo_evaluates_at_the_specs_grid(tmp_path):
+    t = TrialConfig(task="fetch-slippery-push", method="ppo", env_steps=250, eval_every=100, eval_episodes=1,
+                    settings=PPO_FAST)
+    summary = run_trial(t, tmp_path / "run", progress=False)
+    assert summary["env_steps"] == 250 and metric_steps(tmp_path / "run" / "metrics.csv") == [0, 100, 200, 250]
 
 
 # -- sac-her -----------------------------------------------------------------------------------------

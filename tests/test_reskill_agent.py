@@ -15,7 +15,7 @@ from skill_doubles import TinySkillModel
 
 from reskill_bench.agents.base import Agent
 from reskill_bench.agents.ppo import PPOConfig
-from reskill_bench.reskill.agent import make_reskill_agent
+from reskill_bench.reskill.agent import ReSkillAgent
 from reskill_bench.reskill.config import (
     METHOD_OVERRIDES, PAPER, RELEASED, ReSkillConfig, gate_weight, get_reskill_config,
 )
@@ -64,7 +64,7 @@ def recording_agent(config, seed=0, model=None):
         envs.append(Recorder(TASK.make()))
         return envs[-1]
 
-    agent = make_reskill_agent(env_fn, model or TinySkillModel(), config, seed)
+    agent = ReSkillAgent(env_fn, model or TinySkillModel(), config, seed)
     return agent, envs[0]
 
 
@@ -181,7 +181,7 @@ def test_no_residual_executes_the_skill_actions_exactly():
 
 
 def test_no_residual_never_trains_the_residual():
-    agent = make_reskill_agent(TASK.make, TinySkillModel(), small_config(residual=False), seed=0)
+    agent = ReSkillAgent(TASK.make, TinySkillModel(), small_config(residual=False), seed=0)
     res_before = [p.clone() for p in agent.res.ac.parameters()]
     agent.learn(250)  # past the warm-up and two updates
     m = agent.metrics()
@@ -228,22 +228,22 @@ def test_resume_continues_identically():
     mid-rollout cut, through torch.save / torch.load(weights_only=True)."""
     cfg = small_config()
     a_steps, b_steps = 137, 190
-    full = make_reskill_agent(TASK.make, TinySkillModel(), cfg, seed=3)
+    full = ReSkillAgent(TASK.make, TinySkillModel(), cfg, seed=3)
     full.learn(a_steps + b_steps)
 
-    first = make_reskill_agent(TASK.make, TinySkillModel(), cfg, seed=3)
+    first = ReSkillAgent(TASK.make, TinySkillModel(), cfg, seed=3)
     first.learn(a_steps)
     blob = io.BytesIO()
     torch.save(first.state_dict(), blob)
     blob.seek(0)
-    resumed = make_reskill_agent(TASK.make, TinySkillModel(), cfg, seed=3)
+    resumed = ReSkillAgent(TASK.make, TinySkillModel(), cfg, seed=3)
     resumed.load_state_dict(torch.load(blob, weights_only=True))
     resumed.learn(b_steps)
     assert full.updates >= 2 and full.env_steps == resumed.env_steps == a_steps + b_steps
     _assert_same(_snapshot(full), _snapshot(resumed))
 
     # learn(a); learn(b) in one agent is the same as well (the runner interleaves evaluations this way)
-    split = make_reskill_agent(TASK.make, TinySkillModel(), cfg, seed=3)
+    split = ReSkillAgent(TASK.make, TinySkillModel(), cfg, seed=3)
     split.learn(a_steps)
     split.reset_episode()
     split.act(split._obs)  # evaluation acting must not disturb training
@@ -253,16 +253,16 @@ def test_resume_continues_identically():
 
 def test_load_state_dict_rejects_mismatches():
     cfg = small_config()
-    agent = make_reskill_agent(TASK.make, TinySkillModel(), cfg, seed=0)
+    agent = ReSkillAgent(TASK.make, TinySkillModel(), cfg, seed=0)
     agent.learn(30)
     state = agent.state_dict()
     with pytest.raises(ValueError, match="different config"):
-        make_reskill_agent(TASK.make, TinySkillModel(), small_config(gate_C=1.0), seed=0).load_state_dict(state)
+        ReSkillAgent(TASK.make, TinySkillModel(), small_config(gate_C=1.0), seed=0).load_state_dict(state)
     with pytest.raises(ValueError, match="seed"):
-        make_reskill_agent(TASK.make, TinySkillModel(), cfg, seed=1).load_state_dict(state)
+        ReSkillAgent(TASK.make, TinySkillModel(), cfg, seed=1).load_state_dict(state)
     bad = dict(state, episode=dict(state["episode"], actions=state["episode"]["actions"] * 0.5))
     with pytest.raises(ValueError, match="not deterministic"):
-        make_reskill_agent(TASK.make, TinySkillModel(), cfg, seed=0).load_state_dict(bad)
+        ReSkillAgent(TASK.make, TinySkillModel(), cfg, seed=0).load_state_dict(bad)
     with pytest.raises(ValueError, match="not a ReSkill agent state"):
         agent.load_state_dict({"format": "something else"})
 
@@ -296,16 +296,16 @@ def test_same_seed_same_run_and_meaningful_ratio():
 
 def test_running_normaliser_without_a_model_normaliser():
     cfg = small_config()
-    agent = make_reskill_agent(TASK.make, TinySkillModel(with_normalizer=False), cfg, seed=0)
+    agent = ReSkillAgent(TASK.make, TinySkillModel(with_normalizer=False), cfg, seed=0)
     assert agent._norm_kind == "running"
     agent.learn(120)
     assert agent._rms.count > 100
-    again = make_reskill_agent(TASK.make, TinySkillModel(with_normalizer=False), cfg, seed=0)
+    again = ReSkillAgent(TASK.make, TinySkillModel(with_normalizer=False), cfg, seed=0)
     again.learn(60)
     blob = io.BytesIO()
     torch.save(again.state_dict(), blob)
     blob.seek(0)
-    resumed = make_reskill_agent(TASK.make, TinySkillModel(with_normalizer=False), cfg, seed=0)
+    resumed = ReSkillAgent(TASK.make, TinySkillModel(with_normalizer=False), cfg, seed=0)
     resumed.load_state_dict(torch.load(blob, weights_only=True))
     resumed.learn(60)
     _assert_same(_snapshot(agent), _snapshot(resumed))
@@ -325,7 +325,7 @@ def test_with_the_real_skill_model_class(preset):
             if isinstance(layer, torch.nn.BatchNorm1d):
                 layer.running_mean.normal_()
                 layer.running_var.uniform_(0.5, 2.0)
-    agent = make_reskill_agent(TASK.make, model, small_config(), seed=0)
+    agent = ReSkillAgent(TASK.make, model, small_config(), seed=0)
     assert agent._norm_kind == "model"
     # the NumPy copies of normalise/decode and the flow's inverse are in use and agree with the model
     assert agent._np_normalize is not None and agent._np_decode is not None and agent._np_prior_to_z is not None
@@ -356,7 +356,7 @@ def test_value_targets_stay_bounded_while_the_residual_trains(level_limit):
     released bootstrapping stays within the discounted bound 1 / (1 - gamma). Both with the residual learning
     (several updates past the warm-up) and its inputs clipped."""
     cfg = small_config(warmup_steps=100, rollout_steps=200, hl_time_limit=level_limit, res_time_limit=level_limit)
-    agent = make_reskill_agent(lambda: TASK.make(), TinySkillModel(), cfg, seed=3)
+    agent = ReSkillAgent(lambda: TASK.make(), TinySkillModel(), cfg, seed=3)
     agent.learn(1600)
     m = agent.metrics()
     assert agent.updates >= 7 and "res/return_target_peak" in m and "hl/return_target_peak" in m
@@ -370,13 +370,13 @@ def test_value_targets_stay_bounded_while_the_residual_trains(level_limit):
 
 def test_finite_horizon_ends_both_levels_returns_at_the_time_limit():
     cfg = small_config(rollout_steps=10_000)
-    agent = make_reskill_agent(lambda: TASK.make(), TinySkillModel(), cfg, seed=0)
+    agent = ReSkillAgent(lambda: TASK.make(), TinySkillModel(), cfg, seed=0)
     agent.learn(100)  # two whole episodes
     n = len(agent.hl_buffer)
     ends = agent.hl_buffer.dones[:n] > 0
     assert ends.sum() == 2 and np.all(agent.hl_buffer.bootstrap[:n][ends] == 0.0)
     cfg_b = small_config(rollout_steps=10_000, hl_time_limit="bootstrap")
-    agent_b = make_reskill_agent(lambda: TASK.make(), TinySkillModel(), cfg_b, seed=0)
+    agent_b = ReSkillAgent(lambda: TASK.make(), TinySkillModel(), cfg_b, seed=0)
     agent_b.learn(100)
     ends_b = agent_b.hl_buffer.dones[:n] > 0
     assert np.all(agent_b.hl_buffer.bootstrap[:n][ends_b] != 0.0)  # V(s_T) of the cut state

@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 import torch
 
+from reskill_bench.analysis.stats import Estimate, fraction_ci
 from reskill_bench.cli import main
 from reskill_bench.data.windows import Windows
 from reskill_bench.errors import UserError
-from reskill_bench.reskill.meaningful import bootstrap_ci, meaningful
+from reskill_bench.reskill.meaningful import meaningful
 from reskill_bench.reskill.model import SkillModel, load_skill_model, save_skill_model
 from reskill_bench.reskill.skill_config import PAPER, RELEASED, get_config
 from reskill_bench.reskill.train import train_skill_model
@@ -190,14 +191,14 @@ def test_meaningful_counts_a_hand_made_case():
     assert batch.tolist() == [True, False, True]
 
 
-def test_bootstrap_ci_is_seeded_and_covers_the_fraction():
+def test_fraction_ci_is_seeded_and_covers_the_fraction():
     x = np.array([1] * 30 + [0] * 70)
-    a, b = bootstrap_ci(x, seed=4), bootstrap_ci(x, seed=4)
-    assert a == b and a[0] == pytest.approx(0.3) and a[1] < 0.3 < a[2]
-    assert bootstrap_ci(np.ones(10)) == (1.0, 1.0, 1.0)
+    a, b = fraction_ci(x, seed=4), fraction_ci(x, seed=4)
+    assert a == b and a.value == pytest.approx(0.3) and a.lo < 0.3 < a.hi
+    assert fraction_ci(np.ones(10)) == Estimate(1.0, 1.0, 1.0)
     groups = np.repeat(np.arange(20), 5)
-    frac, lo, hi = bootstrap_ci(x, groups, seed=0)
-    assert frac == pytest.approx(0.3) and lo <= 0.3 <= hi
+    ci = fraction_ci(x, groups, seed=0)
+    assert ci.value == pytest.approx(0.3) and ci.lo <= 0.3 <= ci.hi
 
 
 def test_config_overrides():

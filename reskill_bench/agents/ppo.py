@@ -27,7 +27,8 @@ import numpy as np
 import torch
 from torch import nn
 
-_ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "leaky_relu": nn.LeakyReLU}
+from reskill_bench.agents.nets import ACTIVATIONS, mlp
+
 _NP_ACTIVATIONS = {
     "relu": lambda x: np.maximum(x, 0.0),
     "tanh": np.tanh,
@@ -73,8 +74,8 @@ class PPOConfig:
             problems.append("epochs must be >= 1")
         if self.minibatch_size is not None and self.minibatch_size < 1:
             problems.append("minibatch_size must be >= 1 (or None for full batch)")
-        if self.activation not in _ACTIVATIONS:
-            problems.append(f"activation must be one of {sorted(_ACTIVATIONS)}")
+        if self.activation not in ACTIVATIONS:
+            problems.append(f"activation must be one of {sorted(ACTIVATIONS)}")
         lo, hi = self.log_std_bounds
         if lo > hi:
             problems.append("log_std_bounds must be (low, high) with low <= high")
@@ -88,31 +89,17 @@ class PPOConfig:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
 
 
-def _mlp(sizes: list[int], activation: type[nn.Module], out_gain: float) -> nn.Sequential:
-    """Orthogonal init (gain sqrt 2 in hidden layers, ``out_gain`` in the last), zero biases: the CleanRL recipe."""
-    layers: list[nn.Module] = []
-    for i in range(len(sizes) - 1):
-        lin = nn.Linear(sizes[i], sizes[i + 1])
-        last = i == len(sizes) - 2
-        nn.init.orthogonal_(lin.weight, gain=out_gain if last else math.sqrt(2.0))
-        nn.init.zeros_(lin.bias)
-        layers.append(lin)
-        if not last:
-            layers.append(activation())
-    return nn.Sequential(*layers)
-
-
 class ActorCritic(nn.Module):
     """Gaussian policy N(mu(s), diag(exp(log_std))^2) and value V(s), as two separate MLPs."""
 
     def __init__(self, obs_dim: int, act_dim: int, config: PPOConfig):
         super().__init__()
-        act = _ACTIVATIONS[config.activation]
         hidden = list(config.hidden_sizes)
-        # A small last-layer gain starts the policy mean near 0, so early actions are the noise around 0.
-        self.pi_mean = _mlp([obs_dim, *hidden, act_dim], act, out_gain=0.01)
+        # Orthogonal init, zero biases (the CleanRL recipe). A small last-layer gain starts the policy mean near
+        # 0, so early actions are the noise around 0.
+        self.pi_mean = mlp([obs_dim, *hidden, act_dim], config.activation, out_gain=0.01)
         self.log_std = nn.Parameter(torch.full((act_dim,), float(config.log_std_init)))
-        self.vf = _mlp([obs_dim, *hidden, 1], act, out_gain=1.0)
+        self.vf = mlp([obs_dim, *hidden, 1], config.activation, out_gain=1.0)
         self.log_std_bounds = tuple(float(b) for b in config.log_std_bounds)
 
     def dist_params(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

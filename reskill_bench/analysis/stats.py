@@ -245,6 +245,31 @@ def bootstrap_ci(per_task: PerTask, statistic: Callable = iqm, *, reps: int = DE
     return Estimate(float(statistic(pooled)), lo, hi)
 
 
+def fraction_ci(successes: np.ndarray, groups: np.ndarray | None = None, *, reps: int = 10_000,
+                level: float = 0.95, seed: int = 0) -> Estimate:
+    """The fraction of true ``successes`` with the percentile CI of :func:`bootstrap_ci` (one task).
+
+    With ``groups`` (e.g. the episode of each skill execution) whole groups are resampled, since executions
+    chained in one episode are not independent: each replicate is the pooled fraction of ``k`` groups drawn
+    with replacement from the ``k`` groups. ``level`` is the interval's coverage (``alpha = 1 - level``).
+    """
+    x = np.asarray(successes, dtype=np.float64).ravel()
+    if x.size == 0:
+        return Estimate(float("nan"), float("nan"), float("nan"))
+    if groups is None:
+        sums, counts = x, np.ones_like(x)
+    else:
+        _, inv = np.unique(np.asarray(groups).ravel(), return_inverse=True)
+        sums, counts = np.bincount(inv, weights=x), np.bincount(inv).astype(np.float64)
+
+    def pooled_fraction(group_index: np.ndarray):  # the groups drawn: 1-D, or one replicate per row
+        i = np.asarray(group_index, dtype=np.intp)
+        return sums[i].sum(-1) / counts[i].sum(-1)
+
+    ci = bootstrap_ci([np.arange(len(sums))], pooled_fraction, reps=reps, alpha=1.0 - level, seed=seed)
+    return Estimate(float(x.mean()), ci.lo, ci.hi)
+
+
 def bootstrap_tasks_ci(per_task: PerTask, statistic: Callable, *, reps: int = DEFAULT_REPS,
                        alpha: float = 0.05, seed: int = DEFAULT_SEED) -> Estimate:
     """Like :func:`bootstrap_ci` for a statistic of the per-task arrays themselves (not of the pooled runs),
@@ -328,7 +353,7 @@ def probability_of_improvement_ci(x: PerTask, y: PerTask, **kw) -> Estimate:
 
 __all__ = [
     "DEFAULT_REPS", "DEFAULT_SEED", "Estimate", "aggregate_median", "auc", "bootstrap_ci", "bootstrap_pair_ci",
-    "bootstrap_tasks_ci", "censored_median",
+    "bootstrap_tasks_ci", "censored_median", "fraction_ci",
     "iqm", "iqm_ci", "percentile_interval", "probability_of_improvement",
     "probability_of_improvement_ci", "ratio_bounds", "reached", "steps_ratio_ci", "steps_summary_ci",
     "steps_to_threshold", "stratified_resample",

@@ -301,9 +301,3 @@ class ReSkillAgent(SkillAgent):
         self._rms.load_state_dict(state["rms"])
         self._last_stats = {k: float(v) for k, v in state["last_stats"].items()}
         self._target_peak = {k: v for k, v in self._last_stats.items() if k.endswith("/return_target_peak")}
-
-
-def make_reskill_agent(env_fn: Callable[[], Any], skill_model: torch.nn.Module, config: ReSkillConfig,
-                       seed: int) -> ReSkillAgent:
-    """Build a ReSkill agent training on ``env_fn()`` with a frozen ``skill_model``."""
-    return ReSkillAgent(env_fn, skill_model, config, seed)

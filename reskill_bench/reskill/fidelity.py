@@ -27,8 +27,8 @@ import mujoco
 import numpy as np
 import torch
 
+from reskill_bench.analysis.stats import fraction_ci
 from reskill_bench.errors import UserError
-from reskill_bench.reskill.meaningful import bootstrap_ci
 from reskill_bench.reskill.model import SkillModel
 
 __all__ = ["OracleEpisode", "oracle_episode", "demonstrator_episode", "measure_fidelity"]
@@ -187,7 +187,7 @@ def measure_fidelity(model: SkillModel, task: str, *, episodes: int = 100, seed:
 
 def _summary(o_last, o_any, d_last, d_any, errors, seed) -> dict[str, Any]:
     o, d = np.asarray(o_last, float), np.asarray(d_last, float)
-    frac, lo, hi = bootstrap_ci(o, seed=seed)
+    ci = fraction_ci(o, seed=seed)
     # Per step of the episode (episodes of one task share a horizon; ragged ones are padded with NaN).
     steps = max(len(e) for e in errors)
     by_step = np.full((len(errors), steps), np.nan)
@@ -197,9 +197,9 @@ def _summary(o_last, o_any, d_last, d_any, errors, seed) -> dict[str, Any]:
     ratio = float(o.mean() / d.mean()) if d.mean() > 0 else float("nan")
     rlo, rhi = _ratio_ci(o, d, seed) if d.mean() > 0 else (float("nan"), float("nan"))
     return {
-        "oracle_success": frac, "oracle_success_any_step": float(np.mean(o_any)),
+        "oracle_success": ci.value, "oracle_success_any_step": float(np.mean(o_any)),
         "demonstrator_success": float(d.mean()), "demonstrator_success_any_step": float(np.mean(d_any)),
-        "episodes": int(len(o)), "ci": [lo, hi], "ratio": ratio, "ratio_ci": [rlo, rhi],
+        "episodes": int(len(o)), "ci": [ci.lo, ci.hi], "ratio": ratio, "ratio_ci": [rlo, rhi],
         "action_mse": float(flat.mean()), "action_mse_xyz": float(flat[:, :3].mean()),
         "action_mse_gripper": float(flat[:, 3:].mean()) if flat.shape[1] > 3 else float("nan"),
         "action_mse_by_step": [round(float(x), 6) for x in np.nanmean(by_step, 0)],

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from reskill_bench.analysis.stats import fraction_ci
 from reskill_bench.reskill.model import SkillModel
 
 DEFAULT_THRESHOLD = 0.01  # metres
@@ -38,31 +39,6 @@ def meaningful(object_positions: np.ndarray, threshold: float = DEFAULT_THRESHOL
     return bool(moved) if np.ndim(moved) == 0 else moved
 
 
-def bootstrap_ci(successes: np.ndarray, groups: np.ndarray | None = None, *, n_boot: int = 10_000,
-                 level: float = 0.95, seed: int = 0) -> tuple[float, float, float]:
-    """The fraction of true ``successes`` and its percentile-bootstrap CI, with a seeded RNG.
-
-    With ``groups`` (e.g. the episode of each execution) whole groups are resampled, since executions
-    chained in one episode are not independent.
-    """
-    x = np.asarray(successes, dtype=np.float64).ravel()
-    if x.size == 0:
-        return float("nan"), float("nan"), float("nan")
-    rng = np.random.default_rng(seed)
-    if groups is None:
-        sums, counts = x, np.ones_like(x)
-    else:
-        g = np.asarray(groups).ravel()
-        _, inv = np.unique(g, return_inverse=True)
-        sums, counts = np.bincount(inv, weights=x), np.bincount(inv).astype(np.float64)
-    k = len(sums)
-    idx = rng.integers(0, k, size=(n_boot, k))
-    boot = sums[idx].sum(1) / counts[idx].sum(1)
-    alpha = (1.0 - level) / 2.0
-    lo, hi = np.quantile(boot, [alpha, 1.0 - alpha])
-    return float(x.mean()), float(lo), float(hi)
-
-
 @dataclass
 class SkillRollouts:
     """Executions of skills from one source: per-execution displacement, episode and decoded actions."""
@@ -75,11 +51,11 @@ class SkillRollouts:
     def summary(self, threshold: float, seed: int = 0) -> dict[str, float | int]:
         d = np.asarray(self.displacement)
         ok = d > threshold
-        frac, lo, hi = bootstrap_ci(ok, np.asarray(self.episode), seed=seed)
+        ci = fraction_ci(ok, np.asarray(self.episode), seed=seed)
         acts = np.concatenate(self.actions) if self.actions else np.zeros((0, 1))
         return {
             "executions": int(d.size),
-            "meaningful": frac, "ci_low": lo, "ci_high": hi,
+            "meaningful": ci.value, "ci_low": ci.lo, "ci_high": ci.hi,
             "median_displacement_m": float(np.median(d)) if d.size else float("nan"),
             "actions_at_bounds": float((np.abs(acts) > 0.99).mean()) if acts.size else float("nan"),
             # sensitivity of the ratio to the (unpublished) threshold
