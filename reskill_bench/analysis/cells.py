@@ -12,14 +12,15 @@ import numpy as np
 from reskill_bench.analysis import stats
 from reskill_bench.analysis.curves import Run, SweepInfo
 from reskill_bench.analysis.merge import Source
+from reskill_bench.analysis.roles import Roles
 
 ALL = "all"  # the task name of the rows aggregated over tasks
 LEVELS = (0.5, 0.8)  # success levels of the steps-to-threshold columns
-#: how the ablation table names the ReSkill configurations it knows (others keep their row label)
-ABLATION_NAMES = {
-    "reskill": "ReSkill (full)",
-    "reskill-no-residual": "w/o residual policy",
-    "reskill-no-prior": "w/o flow prior (HL acts in z: the isotropic N(0, I) skills row)",
+#: how the ablation table names the rows of the claims' roles (:mod:`.roles`; other rows keep their label)
+ROLE_NAMES = {
+    "flagship": "ReSkill (full)",
+    "residual": "w/o residual policy",
+    "prior": "w/o flow prior (HL acts in z: the isotropic N(0, I) skills row)",
 }
 
 
@@ -65,14 +66,17 @@ class Report:
         return [r for r in self.runs if r.task == task and r.label == label and r.status == "complete"]
 
 
-def default_reference(labels: Sequence[str]) -> str:
-    """SPiRL when the sweep has it, else the spec's first method."""
-    return "spirl" if "spirl" in labels else labels[0]
+def default_reference(labels: Sequence[str], roles: Roles) -> str:
+    """The reference role's row (SPiRL by default) when the sweep has one, else the spec's first row."""
+    return roles.reference if roles.reference in labels else labels[0]
 
 
-def is_reskill(label: str, base: str) -> bool:
-    """Rows of ReSkill or one of its ablations (by base method or row label)."""
-    return base.startswith("reskill") or label.startswith("reskill")
+def ablation_labels(info: SweepInfo) -> list[str]:
+    """The rows of the ablation table, in the spec's order: the flagship's and the ablations' rows, and every
+    row run with one of their base methods (variants of those configurations)."""
+    roles = info.roles or Roles()
+    bases = {info.methods[label] for role, label in roles.named().items() if role in ROLE_NAMES}
+    return [label for label, base in info.methods.items() if base in bases]
 
 
 def complete_by_cell(runs: Sequence[Run], tasks: Sequence[str],
@@ -105,5 +109,5 @@ def status_counts(rep: Report) -> dict[str, int]:
     return counts
 
 
-__all__ = ["ABLATION_NAMES", "ALL", "LEVELS", "Cell", "Report", "complete_by_cell", "default_reference", "drop_nan",
-           "evaluated_to", "is_reskill", "per_task", "status_counts"]
+__all__ = ["ALL", "LEVELS", "ROLE_NAMES", "Cell", "Report", "ablation_labels", "complete_by_cell", "default_reference",
+           "drop_nan", "evaluated_to", "per_task", "status_counts"]

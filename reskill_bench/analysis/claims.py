@@ -13,7 +13,11 @@ The claims (Rana et al., CoRL 2022) are: ReSkill reaches a success level 3-5x so
 the skills its flow prior proposes early in training move the object, against under 1 % for skills drawn
 from an isotropic Gaussian (here ``reskill-no-prior``, whose high level starts as N(0, I) over z); without
 the residual policy ReSkill does worse on tasks that differ from the demonstrations; without the prior it
-explores, and so learns, worse. Rows are written only for the claims whose methods the sweep has.
+explores, and so learns, worse. Rows are written only for the claims whose rows the sweep has.
+
+Which row is ReSkill, which SPiRL and which each ablation is data, a :class:`~.roles.Roles` (the spec's
+``claims:`` section, else :func:`~.roles.default_roles` from the rows' base methods): nothing here looks at a
+row's name.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ import numpy as np
 from reskill_bench.analysis import stats
 from reskill_bench.analysis.cells import complete_by_cell, drop_nan, evaluated_to, per_task
 from reskill_bench.analysis.curves import Run, align
+from reskill_bench.analysis.roles import Roles, default_roles
 
 #: the paper's figures
 PAPER_SPEEDUP = (3.0, 5.0)  # ReSkill vs SPiRL, env steps to a success level
@@ -91,21 +96,17 @@ def _fmt(e: stats.Estimate | None, digits: int = 2) -> str:
     return f"{e.bound + ' ' if e.bound else ''}{f(e.value)} [{f(e.lo)}, {f(e.hi)}]"
 
 
-def _label(methods: dict[str, str], base: str) -> str | None:
-    """The first row of the sweep run with method ``base`` (by row label first, then by base method)."""
-    if base in methods:
-        return base
-    return next((m for m, b in methods.items() if b == base), None)
-
-
 def claims(runs: Sequence[Run], methods: dict[str, str], tasks: Sequence[str], grid: np.ndarray, *,
-           reps: int = stats.DEFAULT_REPS, seed: int = stats.DEFAULT_SEED, how: str = "linear") -> list[Claim]:
-    """Every claim row the sweep's methods allow, per task and over all tasks (``"all"``); ``how`` aligns
+           roles: Roles | None = None, reps: int = stats.DEFAULT_REPS, seed: int = stats.DEFAULT_SEED,
+           how: str = "linear") -> list[Claim]:
+    """Every claim row the sweep's roles allow, per task and over all tasks (``"all"``); ``roles`` (default:
+    :func:`~.roles.default_roles` of ``methods``, row label -> base method) names the rows; ``how`` aligns
     curves to the evaluation grid for the AUC, as the main table does."""
-    me = _label(methods, "reskill")
+    roles = default_roles(methods) if roles is None else roles
+    me = roles.flagship
     if me is None:
         return []
-    spirl, no_res, no_prior = (_label(methods, b) for b in ("spirl", "reskill-no-residual", "reskill-no-prior"))
+    spirl, no_res, no_prior = roles.reference, roles.residual, roles.prior
     kw = dict(reps=reps, seed=seed)
     by = complete_by_cell(runs, tasks, [m for m in (me, spirl, no_res, no_prior) if m is not None])
 

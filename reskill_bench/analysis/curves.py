@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from reskill_bench.analysis.roles import Roles, default_roles, parse_roles
 from reskill_bench.errors import UserError
 from reskill_bench.io import loads_json
 
@@ -49,6 +50,13 @@ class SweepInfo:
     env_steps: int
     eval_every: int
     eval_episodes: int
+    #: which rows the claims are about: the spec's ``claims:`` section, else from the base methods
+    #: (:func:`~reskill_bench.analysis.roles.default_roles`, which ``None`` stands for)
+    roles: Roles | None = None
+
+    def __post_init__(self) -> None:
+        if self.roles is None:
+            object.__setattr__(self, "roles", default_roles(self.methods))
 
     def grid(self) -> np.ndarray:
         """The common evaluation grid ``0, eval_every, ..., env_steps``."""
@@ -189,9 +197,10 @@ def load_sweep_info(results_dir: Path) -> SweepInfo:
         eval_every = _int("budget.eval_every", budget["eval_every"])
         if env_steps // eval_every > MAX_GRID_POINTS:
             raise ValueError(f"budget: env_steps / eval_every above {MAX_GRID_POINTS} evaluations")
+        roles = None if raw.get("claims") is None else parse_roles(raw["claims"], methods)
         info = SweepInfo(name=str(raw.get("name", Path(results_dir).name)), tasks=tasks, methods=methods,
                          seeds=_seeds(raw.get("seeds", 1)), env_steps=env_steps, eval_every=eval_every,
-                         eval_episodes=_int("budget.eval_episodes", budget.get("eval_episodes", 0), 0))
+                         eval_episodes=_int("budget.eval_episodes", budget.get("eval_episodes", 0), 0), roles=roles)
     except KeyError as exc:
         raise UserError(f"{path}: missing key {exc.args[0]!r}") from None
     except (TypeError, ValueError) as exc:

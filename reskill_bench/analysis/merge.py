@@ -17,6 +17,10 @@ Any difference is a :class:`UserError` naming the field, the values and the dire
 A row label used by more than one directory is not pooled (the rows may differ in settings or code): each
 becomes ``<label>@<sweep name>`` (``<label>@<sweep name>#<k>`` when two directories share a sweep name, k
 their position on the command line). Every row, and every run, keeps the directory it came from.
+
+The roles of the claims (:mod:`.roles`: flagship, reference, ablations) are taken per role from the first
+directory, in the order given, whose spec fills it (its ``claims:`` section, else its rows' base methods); a
+later directory's row for a role already filled is compared as any other row, not refused.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from pathlib import Path
 
 from reskill_bench.analysis.curves import (NO_RUN_DIR, Run, SweepInfo, extra_run_dirs, load_runs,
                                            load_sweep_info)
+from reskill_bench.analysis.roles import merge_roles
 from reskill_bench.errors import UserError
 
 
@@ -102,15 +107,18 @@ def row_labels(sources: Sequence[Source]) -> list[dict[str, str]]:
 
 
 def merged_info(sources: Sequence[Source], labels: Sequence[dict[str, str]]) -> SweepInfo:
-    """One spec standing for all: the tasks of all in order of appearance, every row, every seed."""
+    """One spec standing for all: the tasks of all in order of appearance, every row, every seed, and each
+    role from the first directory that fills it."""
     tasks: list[str] = []
     for s in sources:
         tasks += [t for t in s.info.tasks if t not in tasks]
     methods = {labels[k][lab]: base for k, s in enumerate(sources) for lab, base in s.info.methods.items()}
     seeds = sorted({seed for s in sources for seed in s.info.seeds})
     first = sources[0].info
+    roles = merge_roles([s.info.roles.relabel(labels[k]) for k, s in enumerate(sources)])
     return SweepInfo(name=" + ".join(s.info.name for s in sources), tasks=tasks, methods=methods, seeds=seeds,
-                     env_steps=first.env_steps, eval_every=first.eval_every, eval_episodes=first.eval_episodes)
+                     env_steps=first.env_steps, eval_every=first.eval_every, eval_episodes=first.eval_episodes,
+                     roles=roles)
 
 
 def load_merged(dirs: Sequence[Path]) -> tuple[SweepInfo, list[Run], list[Source], dict[str, str], list[str]]:

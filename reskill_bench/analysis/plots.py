@@ -15,7 +15,7 @@ import numpy as np
 
 from reskill_bench.analysis import stats
 from reskill_bench.analysis.curves import align
-from reskill_bench.analysis.cells import ALL, LEVELS, Report, is_reskill
+from reskill_bench.analysis.cells import ALL, LEVELS, Report, ablation_labels
 from reskill_bench.analysis.shift import axes_of
 
 STYLE = {
@@ -154,11 +154,11 @@ def meaningful_skills(rep: Report, plt):
 
 
 def reskill_label(rep: Report) -> str | None:
-    """The row the probability-of-improvement plot is about: ``reskill`` if present, else the first
-    ReSkill row."""
-    if "reskill" in rep.info.methods:
-        return "reskill"
-    return next((m for m, b in rep.info.methods.items() if is_reskill(m, b)), None)
+    """The row the probability-of-improvement plot is about: the flagship's (:mod:`.roles`) if the sweep has
+    one, else the first row of the ablation table."""
+    if rep.info.roles.flagship is not None:
+        return rep.info.roles.flagship
+    return next(iter(ablation_labels(rep.info)), None)
 
 
 def improvement(rep: Report, plt, reps: int, seed: int):

@@ -40,7 +40,7 @@ def compute(results_dirs: Path | Sequence[Path], reference: str | None = None, *
     levels = merged_levels(dirs)  # before any statistic: a damaged levels.json refuses the report at once
     labels = list(info.methods)
     named = {(r.task, r.label) for r in runs}  # every trial of every spec is a run (of any status)
-    reference = reference or default_reference(labels)
+    reference = reference or default_reference(labels, info.roles)
     if reference not in labels:
         raise unknown_name("reference method (--reference)", reference, labels)
     grid = info.grid()
@@ -76,8 +76,9 @@ def compute(results_dirs: Path | Sequence[Path], reference: str | None = None, *
             cells.append(Cell(task, label, n, stats.iqm_ci(final, **kw), steps, reached_, ratio,
                               stats.iqm_ci(aucs, **kw), int(sum(a.size for a in aucs)),
                               stats.iqm_ci(meaningful, **kw) if logs_meaningful else None))
-    rows = claims(runs, info.methods, info.tasks, grid, reps=reps, seed=seed, how=how)
-    dose = dose_response(runs, info.methods, severity_axes(info.tasks), reps=reps, seed=seed, levels_info=levels)
+    rows = claims(runs, info.methods, info.tasks, grid, roles=info.roles, reps=reps, seed=seed, how=how)
+    dose = dose_response(runs, info.methods, severity_axes(info.tasks), roles=info.roles, reps=reps, seed=seed,
+                         levels_info=levels)
     return Report(info, runs, reference, cells, extra, grid, sources, row_source, rows, dose)
 
 

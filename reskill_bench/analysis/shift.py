@@ -4,7 +4,8 @@ A sweep may run one base task at several levels of one shift parameter (variants
 :mod:`reskill_bench.tasks.registry`): :func:`severity_axes` finds those axes in the spec's task list and
 :func:`dose_response` gives, per axis and level, every method's final-success IQM with its CI (as the main
 table computes it), and P(ReSkill > ReSkill without its residual policy) with the verdict of the residual
-claim (:func:`reskill_bench.analysis.claims.improvement_verdict`) where the sweep has both rows. The rows are
+claim (:func:`reskill_bench.analysis.claims.improvement_verdict`) where the sweep has both rows (the
+flagship and residual roles of :mod:`.roles`). The rows are
 rendered as ``tables/shift.{md,csv}`` (:mod:`.tables`) and ``plots/shift.png`` (:mod:`.plots`).
 
 What the demonstrator and the skill model's oracle achieve at each level is measured apart (not by the
@@ -22,8 +23,9 @@ from typing import Any
 
 from reskill_bench.analysis import stats
 from reskill_bench.analysis.cells import complete_by_cell, drop_nan, per_task
-from reskill_bench.analysis.claims import _label, improvement_verdict
+from reskill_bench.analysis.claims import improvement_verdict
 from reskill_bench.analysis.curves import Run
+from reskill_bench.analysis.roles import Roles, default_roles
 from reskill_bench.errors import UserError
 from reskill_bench.io import loads_json
 from reskill_bench.tasks.registry import split_variant, variant_name
@@ -31,8 +33,6 @@ from reskill_bench.tasks.registry import split_variant, variant_name
 LEVELS_FILE = "levels.json"
 LEVELS_FORMAT = "reskill-bench/shift-levels"
 LEVELS_VERSION = 1
-#: the pair whose difference the residual claim is about (found by :func:`claims._label`)
-RESKILL, NO_RESIDUAL = "reskill", "reskill-no-residual"
 
 
 @dataclass(frozen=True)
@@ -123,10 +123,9 @@ def severity_axes(tasks: Sequence[str]) -> list[Axis]:
 # -------------------------------------------------------------------------------------------------
 # Dose-response rows
 # -------------------------------------------------------------------------------------------------
-def residual_pair(methods: Mapping[str, str]) -> tuple[str, str] | None:
-    """The rows of ReSkill and of ReSkill without its residual policy, looked up as the claims are."""
-    me, other = _label(dict(methods), RESKILL), _label(dict(methods), NO_RESIDUAL)
-    return (me, other) if me is not None and other is not None else None
+def residual_pair(roles: Roles) -> tuple[str, str] | None:
+    """The rows of the flagship and of the flagship without its residual policy, as the claims take them."""
+    return (roles.flagship, roles.residual) if roles.flagship is not None and roles.residual is not None else None
 
 
 def _final(r: Run) -> float:
@@ -134,18 +133,18 @@ def _final(r: Run) -> float:
 
 
 def dose_response(runs: Sequence[Run], methods: Mapping[str, str], axes: Sequence[Axis], *,
-                  reps: int = stats.DEFAULT_REPS, seed: int = stats.DEFAULT_SEED,
+                  roles: Roles | None = None, reps: int = stats.DEFAULT_REPS, seed: int = stats.DEFAULT_SEED,
                   levels_info: Mapping[str, LevelInfo] | None = None) -> list[DoseRow]:
     """One :class:`DoseRow` per level of every axis, axes in order and levels in the spec's order: the final
     success (IQM of the complete runs' :attr:`Run.final_success`, stratified-bootstrap CI) and complete-run
     count of every row the spec runs at that level, P(ReSkill > no-residual) on final success with its
     verdict when the sweep has both rows, and the level's ``levels_info`` entry (matched on the canonical
-    task name) when given."""
+    task name) when given. ``roles`` (default: :func:`~.roles.default_roles` of ``methods``) gives the pair."""
     labels = list(methods)
     tasks = [t for a in axes for t, _ in a.levels]
     by = complete_by_cell(runs, tasks, labels)
     named = {(r.task, r.label) for r in runs}
-    pair = residual_pair(methods)
+    pair = residual_pair(default_roles(methods) if roles is None else roles)
     info = {canonical(k): v for k, v in (levels_info or {}).items()}
     kw = dict(reps=reps, seed=seed)
     rows = []

@@ -14,7 +14,7 @@ import math
 from reskill_bench.analysis.claims import (INCONCLUSIVE, LEVEL, NOT_MEASURABLE, NOT_SUPPORTED, PAPER_SPEEDUP,
                                           SUPPORTED, pct)
 from reskill_bench.analysis import stats
-from reskill_bench.analysis.cells import ABLATION_NAMES, ALL, LEVELS, Cell, Report, is_reskill, status_counts
+from reskill_bench.analysis.cells import ALL, LEVELS, ROLE_NAMES, Cell, Report, ablation_labels, status_counts
 from reskill_bench.analysis.shift import axes_of
 
 
@@ -85,17 +85,19 @@ def main_rows(rep: Report) -> tuple[list[str], list[list[str]]]:
 
 
 def ablation_rows(rep: Report) -> tuple[list[str], list[list[str]]]:
-    """The paper's ablation table, aggregated over tasks, for the ReSkill rows of the sweep."""
+    """The paper's ablation table, aggregated over tasks, for the rows of the flagship and its ablations (and
+    their variants, :func:`~.cells.ablation_labels`): a role's row is named by its role (:data:`ROLE_NAMES`), with
+    its label unless it is the flagship run under its base method's own name."""
     header = ["configuration", *(["source"] if rep.merged else []),
               "sample efficiency: AUC IQM [CI]; steps to 50 % (reached)",
               "asymptotic performance: final success IQM [CI]", "meaningful skills: ratio IQM [CI]"]
     rows = []
-    for label, base in rep.info.methods.items():
-        if not is_reskill(label, base):
-            continue
+    role_of = {label: role for role, label in rep.info.roles.named().items() if role in ROLE_NAMES}
+    for label in ablation_labels(rep.info):
         c = rep.cell(ALL, label)
-        name = ABLATION_NAMES.get(label, label)
-        if label in ABLATION_NAMES and label != "reskill":
+        role = role_of.get(label)
+        name = label if role is None else ROLE_NAMES[role]
+        if role is not None and (role != "flagship" or label != rep.info.methods[label]):
             name = f"{name} (`{label}`)"
         eff = f"{_ci(c.auc)}; {_steps_cell(c, 0.5)}"
         rows.append([name, *_source(rep, label), eff, _ci(c.final) if c.n else "n/a",
