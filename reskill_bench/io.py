@@ -66,9 +66,10 @@ def atomic_torch_save(obj: Any, path: str | os.PathLike) -> Path:
     return Path(path)
 
 
-def load_checkpoint(path: str | os.PathLike, fmt: str, what: str) -> dict[str, Any]:
-    """A tensor-only checkpoint dict (``torch.load(weights_only=True)``) whose ``format`` is ``fmt``; a torn,
-    foreign or unreadable file is one :class:`~reskill_bench.errors.UserError` naming ``what`` it should be."""
+def load_checkpoint(path: str | os.PathLike, fmt: str | None, what: str, hint: str = "") -> dict[str, Any]:
+    """A tensor-only checkpoint dict (``torch.load(weights_only=True)``) whose ``format`` is ``fmt`` (any dict
+    when ``fmt`` is None); a torn, foreign or unreadable file is one :class:`~reskill_bench.errors.UserError`
+    naming ``what`` it should be, then ``hint`` (what to do about it)."""
     import torch
 
     from reskill_bench.errors import UserError
@@ -78,9 +79,9 @@ def load_checkpoint(path: str | os.PathLike, fmt: str, what: str) -> dict[str, A
     except Exception as exc:  # noqa: BLE001
         # torch raises many types for a torn or foreign file (UnpicklingError, RuntimeError, EOFError,
         # BadZipFile, ...); every one of them means the same thing to the user.
-        raise UserError(f"{str(path)!r} is not a readable {what} ({type(exc).__name__})") from None
-    if not isinstance(payload, dict) or payload.get("format") != fmt:
-        raise UserError(f"{str(path)!r} is not a reskill-bench {what}")
+        raise UserError(f"{str(path)!r} is not a readable {what} ({type(exc).__name__}){hint}") from None
+    if not isinstance(payload, dict) or (fmt is not None and payload.get("format") != fmt):
+        raise UserError(f"{str(path)!r} is not a reskill-bench {what}{hint}")
     return payload
 
 

@@ -52,13 +52,10 @@ class ArtifactSpec:
     #: for artifacts with a store recipe of their own (datasets, skill models): ``resolver(store, deps)``
     #: returns the built path, building through that recipe, so `collect`/`train-skills` and trials share it
     resolver: Callable[[Any, Mapping[str, Path]], Path] | None = field(default=None, compare=False, repr=False)
-    #: ``probe(store)`` -> whether the artifact is already built (for ``sweep --dry-run``); default: the
-    #: store's key of (kind, key_params())
-    probe: Callable[[Any], bool] | None = field(default=None, compare=False, repr=False)
     #: for a spec with a resolver whose key still follows from its params (datasets): ``key_fn()`` -> that key
     key_fn: Callable[[], str] | None = field(default=None, compare=False, repr=False)
     #: for a spec with a resolver: ``locate(store)`` -> the complete artifact's path (the form the resolver
-    #: returns), or None, without building anything; it also answers :meth:`exists` when there is no probe
+    #: returns), or None, without building anything; it also answers :meth:`exists`
     locate: Callable[[Any], Path | None] | None = field(default=None, compare=False, repr=False)
     #: a method's entry that it names only so that the trial records its key (the dataset a prior was trained
     #: from: ``sweep`` re-runs a trial when that key changes) and whose path its agent never reads: it is
@@ -68,13 +65,11 @@ class ArtifactSpec:
 
     def identity(self) -> str:
         """Equal for artifacts that are the same build (used to build each once per sweep)."""
-        import json
+        from reskill_bench.store import digest
 
-        return json.dumps({"kind": self.kind, **self.key_params()}, sort_keys=True, default=str)
+        return digest({"kind": self.kind, **self.key_params()})
 
     def exists(self, store) -> bool:
-        if self.probe is not None:
-            return bool(self.probe(store))
         if self.locate is not None:
             return self.locate(store) is not None
         return store.exists(self.kind, self.store_key())
@@ -138,6 +133,19 @@ ARTIFACT_PROFILES: dict[str, ArtifactSettings] = {
     "default": ArtifactSettings(skill_epochs=8, skill_overrides=CPU_SKILL_RECIPE),
     "paper": ArtifactSettings(dataset_episodes=40_000),
 }
+
+
+def artifact_settings(profile: str | ArtifactSettings, **changes: Any) -> ArtifactSettings:
+    """The settings of an artifact profile (by name, or given as settings), with ``changes`` applied (None
+    values ignored); an unknown profile is a UserError naming the known ones."""
+    if isinstance(profile, ArtifactSettings):
+        base = profile
+    elif profile in ARTIFACT_PROFILES:
+        base = ARTIFACT_PROFILES[profile]
+    else:
+        raise unknown_name("artifact profile", str(profile), ARTIFACT_PROFILES)
+    changes = {k: v for k, v in changes.items() if v is not None}
+    return dataclasses.replace(base, **changes) if changes else base
 
 
 class Method:

@@ -9,8 +9,6 @@ config hash and last evaluation row; a run trained with another cache has none h
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,38 +33,6 @@ class Policy:
         return f"{self.task.name} / {self.method} / seed {self.seed}"
 
 
-def _trial_from_config(cfg: dict[str, Any]):
-    """The :class:`~reskill_bench.runner.TrialConfig` a run directory's ``config.json`` was resolved from."""
-    import pydantic
-
-    try:
-        return _build_trial(cfg)
-    except (pydantic.ValidationError, TypeError, ValueError) as exc:
-        text = " ".join(str(exc).split())[:160]
-        raise UserError(f"config.json does not describe a trial this code can rebuild ({text})") from None
-
-
-def _build_trial(cfg: dict[str, Any]):
-    from reskill_bench.methods import ARTIFACT_PROFILES, ArtifactSettings
-    from reskill_bench.runner import TrialConfig
-
-    artifacts: Any = cfg.get("artifacts", "default")
-    if isinstance(artifacts, dict):  # the profile it names, if it is one; else the settings themselves
-        text = json.dumps(artifacts, sort_keys=True)
-        named = [n for n, p in ARTIFACT_PROFILES.items() if json.dumps(dataclasses.asdict(p), sort_keys=True) == text]
-        if named:
-            artifacts = named[0]
-        else:
-            overrides = tuple((k, tuple(v) if isinstance(v, list) else v)
-                              for k, v in artifacts.get("skill_overrides", []))
-            artifacts = ArtifactSettings(**{**artifacts, "skill_overrides": overrides})
-    keys = ("task", "method", "seed", "env_steps", "eval_every", "eval_episodes")
-    missing = [k for k in keys if k not in cfg]
-    if missing:
-        raise UserError(f"config.json lacks {', '.join(missing)}")
-    return TrialConfig(**{k: cfg[k] for k in keys}, settings=cfg.get("settings") or {}, artifacts=artifacts)
-
-
 def _moved_checkpoint(cache_dir: Path, config_hash: str, summary: dict[str, Any]) -> Path | None:
     """A checkpoint of this config whose last row matches the run's summary: the run directory was moved
     (checkpoints are named by the run directory's absolute path as well as the config hash)."""
@@ -88,13 +54,15 @@ def _moved_checkpoint(cache_dir: Path, config_hash: str, summary: dict[str, Any]
 
 
 def policy_from_run(run_dir: str | os.PathLike, *, store=None, cache_dir: Path | None = None) -> Policy:
-    """The final policy of a run directory: its agent rebuilt from ``config.json`` and its last checkpoint
-    (the final one for a complete run) loaded, as the runner's resume path does."""
+    """The final policy of a run directory: its agent rebuilt from ``config.json`` as the runner builds it
+    (:func:`reskill_bench.trial.build`) and its last checkpoint (the final one for a complete run) loaded."""
     import torch
 
     from reskill_bench.io import read_json
-    from reskill_bench.runner import (RunDir, checkpoint_path, default_cache_dir, load_checkpoint, resolve_artifacts,
-                                      resolve_config, seed_everything)
+    from reskill_bench.runner import RunDir
+    from reskill_bench.store import ArtifactStore
+    from reskill_bench.trial import (build, checkpoint_path, config_from_run, default_cache_dir, load_checkpoint,
+                                     resolve)
 
     run = RunDir(Path(run_dir).expanduser())
     if not run.config.is_file():
@@ -104,29 +72,20 @@ def policy_from_run(run_dir: str | os.PathLike, *, store=None, cache_dir: Path |
     except (OSError, ValueError):
         raise UserError(f"{run.config} is unreadable") from None
     summary = read_json(run.summary) if run.summary.is_file() else {}
-    trial = _trial_from_config(cfg)
-    task, method, config, resolved = resolve_config(trial)
+    trial = resolve(config_from_run(cfg))
     note = ""
-    if resolved["hash"] != cfg.get("hash"):
-        note = (f"this code resolves the run's config to hash {resolved['hash']}, the run has {cfg.get('hash')}: "
+    if trial.hash != cfg.get("hash"):
+        note = (f"this code resolves the run's config to hash {trial.hash}, the run has {cfg.get('hash')}: "
                 f"the policy is rebuilt with today's method code")
     torch.set_num_threads(1)
-    from reskill_bench.store import ArtifactStore
-
     if store is None:
         store = ArtifactStore(cache_dir) if cache_dir else ArtifactStore()
-    specs = method.artifacts(task, config, trial.artifact_settings())
-    absent = [name for name, spec in specs.items() if not spec.exists(store)]
-    if absent:
-        raise UserError(f"{run.path} needs artifact(s) {', '.join(absent)} that are not in the store "
-                        f"({store.root}); `reskill-bench run` with the run's settings builds them")
-    artifacts = resolve_artifacts(specs, store)
-    seed_everything(trial.seed)
-    agent = method.build_agent(task, config, trial.seed, artifacts, lambda: task.make())
-    if method.evaluation_only:
-        return Policy(agent, task, trial.method, trial.seed, 0, note)
+    agent = build(trial, store, require_built=True, what=str(run.path)).agent
+    name, seed = trial.config.method, trial.config.seed
+    if trial.method.evaluation_only:
+        return Policy(agent, trial.task, name, seed, 0, note)
     cache = Path(cache_dir) if cache_dir else default_cache_dir()
-    path = checkpoint_path(cfg, run.path, cache)
+    path = checkpoint_path(cfg, run.path, cache)  # by the hash the run records, not today's resolution
     if not path.is_file():
         path = _moved_checkpoint(cache, cfg.get("hash", ""), summary) or path
     if not path.is_file():
@@ -139,24 +98,21 @@ def policy_from_run(run_dir: str | os.PathLike, *, store=None, cache_dir: Path |
     try:
         agent.load_state_dict(ckpt["agent"])
     except (KeyError, RuntimeError, ValueError) as exc:
-        raise UserError(f"checkpoint {path} does not load into today's {trial.method} agent "
+        raise UserError(f"checkpoint {path} does not load into today's {name} agent "
                         f"({type(exc).__name__}); {note or 'the method code changed since the run'}") from None
     steps = int(ckpt.get("env_steps", 0))
     if summary.get("status") != "complete":
         note = "; ".join(filter(None, [note, f"the run is not complete: its last checkpoint, at {steps} env steps"]))
-    return Policy(agent, task, trial.method, trial.seed, steps, note)
+    return Policy(agent, trial.task, name, seed, steps, note)
 
 
 def policy_for_method(method_name: str, task_name: str, settings: dict[str, Any] | None = None,
                       seed: int = 0) -> Policy:
     """An evaluation-only method's agent (``scripted``: the task's demonstrators) on ``task_name``."""
-    from reskill_bench.runner import TrialConfig, resolve_config, seed_everything
+    from reskill_bench.trial import TrialConfig, build, resolve
 
-    trial = TrialConfig(task=task_name, method=method_name, seed=seed, settings=settings or {})
-    task, method, config, _ = resolve_config(trial)
-    if not method.evaluation_only:
+    trial = resolve(TrialConfig(task=task_name, method=method_name, seed=seed, settings=settings or {}))
+    if not trial.method.evaluation_only:
         raise UserError(f"method {method_name} learns: render one of its run directories (reskill-bench render "
                         f"RUN_DIR); --method renders evaluation-only methods such as scripted")
-    seed_everything(seed)
-    agent = method.build_agent(task, config, seed, {}, lambda: task.make())
-    return Policy(agent, task, method_name, seed)
+    return Policy(build(trial).agent, trial.task, method_name, seed)

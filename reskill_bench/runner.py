@@ -19,13 +19,9 @@ run invoked again does nothing.
 
 from __future__ import annotations
 
-import dataclasses
-import hashlib
 import io
-import json
 import os
 import platform
-import random
 import socket
 import subprocess
 import sys
@@ -37,107 +33,19 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pydantic
 import torch
 
-from reskill_bench.checks import EpisodesInt, SeedInt, StepsInt, bounded_int
-from reskill_bench.errors import UserError, first_line
+from reskill_bench.errors import UserError
 from reskill_bench.io import atomic_write_bytes, atomic_write_csv, atomic_write_json, atomic_write_text, read_json
-from reskill_bench.methods import ARTIFACT_PROFILES, ArtifactSettings, ArtifactSpec, Method, get_method
-from reskill_bench.settings import config_identity
-from reskill_bench.tasks import TaskSpec, get_task
+# The trial's config and its building live in reskill_bench.trial; re-exported here, where callers have long
+# found them.
+from reskill_bench.trial import (ResolvedTrial, TrialConfig, build, checkpoint_path, content_hash,  # noqa: F401
+                                 default_cache_dir, load_checkpoint, resolve, resolve_artifacts, resolve_config,
+                                 seed_everything)
 
-CheckpointInt = bounded_int(1, 10**6)
 EVAL_SEED_BASE = 1_000_000  # evaluation episodes use seeds EVAL_SEED_BASE + i, disjoint from training seeds
 METRIC_COLUMNS = ("env_steps", "wall_s", "success_rate", "return_mean", "episode_length", "eval_episodes",
                   "steps_per_s")
-
-
-class TrialConfig(pydantic.BaseModel):
-    """Everything that determines a trial's result (its hash names its checkpoint)."""
-
-    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
-
-    task: str
-    method: str
-    seed: SeedInt = 0
-    env_steps: StepsInt = 100_000
-    eval_every: StepsInt = 10_000
-    eval_episodes: EpisodesInt = 20
-    #: write a checkpoint after every k-th evaluation
-    checkpoint_every: CheckpointInt = 1
-    #: method settings (``--set key=value``), validated against the method's config class
-    settings: dict[str, Any] = pydantic.Field(default_factory=dict)
-    artifacts: str | ArtifactSettings = "default"
-
-    def artifact_settings(self) -> ArtifactSettings:
-        if isinstance(self.artifacts, ArtifactSettings):
-            return self.artifacts
-        if self.artifacts not in ARTIFACT_PROFILES:
-            from reskill_bench.errors import unknown_name
-
-            raise unknown_name("artifact profile", self.artifacts, ARTIFACT_PROFILES)
-        return ARTIFACT_PROFILES[self.artifacts]
-
-
-def content_hash(obj: Any) -> str:
-    """sha256 of the canonical JSON of ``obj`` (sorted keys), first 16 hex digits."""
-    blob = json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str).encode()
-    return hashlib.sha256(blob).hexdigest()[:16]
-
-
-def resolve_config(trial: TrialConfig) -> tuple[TaskSpec, Method, Any, dict[str, Any]]:
-    """Validate names and settings; return the task, method, method config and the resolved config dict."""
-    task = get_task(trial.task)
-    method = get_method(trial.method)
-    config = method.make_config(trial.settings, task=task.name)
-    method.check_config(config, task)
-    resolved = {
-        "task": task.name, "method": trial.method, "method_class": f"{type(method).__module__}:{type(method).__name__}",
-        "seed": trial.seed, "env_steps": trial.env_steps, "eval_every": trial.eval_every,
-        "eval_episodes": trial.eval_episodes, "settings": dict(trial.settings),
-        "method_config": config_identity(config),
-        "artifacts": dataclasses.asdict(trial.artifact_settings()),
-    }
-    resolved["hash"] = content_hash(resolved)
-    return task, method, config, resolved
-
-
-def default_cache_dir() -> Path:
-    """The cache root (checkpoints and artifacts): :func:`reskill_bench.store.default_root`, the one rule
-    every command uses (on a cluster: shared storage)."""
-    from reskill_bench.store import default_root
-
-    return default_root()
-
-
-def resolve_artifacts(specs: Mapping[str, ArtifactSpec], store=None) -> dict[str, Path]:
-    """Built paths of the given artifacts, building what the store lacks and what that needs: an artifact
-    already in the store is used as it is, without its dependencies; a record-only entry gets the path it
-    has or would have in the store (see :attr:`ArtifactSpec.record_only`)."""
-    if not specs:
-        return {}
-    from reskill_bench.store import ArtifactStore
-
-    store = store or ArtifactStore()
-
-    def resolve(spec: ArtifactSpec) -> Path:
-        found = spec.find(store)
-        if found is not None:  # complete: its dependencies are not needed (a shipped prior, no dataset)
-            return Path(found)
-        deps = {name: resolve(d) for name, d in spec.deps.items()}
-        if spec.resolver is not None:
-            return Path(spec.resolver(store, deps))
-        return store.build(spec.kind, spec.key_params(), lambda out: spec.build(Path(out), deps))
-
-    paths = {name: resolve(spec) for name, spec in specs.items() if not spec.record_only}
-    for name, spec in specs.items():  # after the rest, which build them if they need them
-        if spec.record_only:
-            key = spec.store_key()
-            if key is None:
-                raise ValueError(f"artifact {name}: record_only needs a key that follows from its params")
-            paths[name] = Path(spec.find(store) or store.path(spec.kind, key))
-    return {name: paths[name] for name in specs}
 
 
 def evaluate(agent, env, episodes: int, seed_base: int = EVAL_SEED_BASE) -> dict[str, float]:
@@ -195,9 +103,38 @@ def git_state(src: Path) -> tuple[str | None, bool | None]:
     return commit, dirty
 
 
+#: the most of a dirty tree's diff that provenance.json keeps (a larger one is cut, and says so)
+MAX_DIFF_CHARS = 200_000
+
+
+def git_diff(src: Path) -> str:
+    """The uncommitted changes to tracked code at ``src`` (``git diff HEAD``, ``results/`` left out as in
+    :func:`git_state`), cut to :data:`MAX_DIFF_CHARS`; empty outside a checkout or without git."""
+    try:
+        diff = subprocess.run(["git", "--no-optional-locks", "-C", str(src), "diff", "HEAD", "--", ".",
+                               ":(exclude)results"], capture_output=True, text=True, timeout=30).stdout
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    if len(diff) > MAX_DIFF_CHARS:
+        diff = diff[:MAX_DIFF_CHARS] + f"\n[... cut: the diff is {len(diff)} characters]\n"
+    return diff
+
+
+def warn_if_dirty(what: str, prov: Mapping[str, Any] | None = None) -> bool:
+    """Say on stderr, in one line, that ``what`` runs on uncommitted code (True if it does); ``prov``: a
+    :func:`provenance` already read."""
+    src = Path(__file__).resolve().parent.parent
+    commit, dirty = (prov["git_commit"], prov["git_dirty"]) if prov is not None else git_state(src)
+    if dirty:
+        print(f"reskill-bench: warning: {what} runs on uncommitted changes to {src} (at {str(commit)[:10]}): an "
+              f"experiment, not a result; provenance.json records the diff", file=sys.stderr)
+    return bool(dirty)
+
+
 def provenance() -> dict[str, Any]:
-    """Where and with what a run was produced."""
-    commit, dirty = git_state(Path(__file__).resolve().parent.parent)
+    """Where and with what a run was produced (with the diff of a dirty tree)."""
+    src = Path(__file__).resolve().parent.parent
+    commit, dirty = git_state(src)
     from importlib import metadata
 
     versions = {}
@@ -207,19 +144,16 @@ def provenance() -> dict[str, Any]:
             versions[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:
             pass
-    return {"git_commit": commit, "git_dirty": dirty, "versions": versions, "python": sys.version.split()[0],
+    prov = {"git_commit": commit, "git_dirty": dirty, "versions": versions, "python": sys.version.split()[0],
             "host": socket.gethostname(), "platform": platform.platform(), "cpu": cpu_model(),
             "torch_threads": torch.get_num_threads()}
+    if dirty:
+        prov["git_diff"] = git_diff(src)
+    return prov
 
 
 def _now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds")
-
-
-def seed_everything(seed: int) -> None:
-    random.seed(seed)
-    np.random.seed(seed % 2**32)
-    torch.manual_seed(seed)
 
 
 class RunDir:
@@ -243,21 +177,6 @@ class RunDir:
         return summary.get("status") if isinstance(summary, dict) else None
 
 
-def checkpoint_path(resolved: Mapping[str, Any], out_dir: Path, cache_dir: Path | None = None) -> Path:
-    """Checkpoints live in the cache, named by the config hash and the run directory they belong to."""
-    key = content_hash({"config": resolved["hash"], "out": str(Path(out_dir).resolve())})
-    return (cache_dir or default_cache_dir()) / "checkpoints" / key / "checkpoint.pt"
-
-
-def load_checkpoint(path: Path) -> dict[str, Any]:
-    """A checkpoint's contents; a corrupt file is a UserError naming it (the file is left in place)."""
-    try:
-        return torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # noqa: BLE001  (torch raises many types for torn or foreign files)
-        raise UserError(f"checkpoint {path} is corrupt or not a reskill-bench checkpoint "
-                        f"({type(exc).__name__}: {first_line(exc)[:120]}); move it away to start over") from None
-
-
 def run_trial(trial: TrialConfig, out_dir: str | os.PathLike, *, store=None, cache_dir: Path | None = None,
               progress: bool = True, torch_threads: int | None = 1,
               on_eval: Callable[[dict[str, Any]], None] | None = None,
@@ -275,7 +194,8 @@ def run_trial(trial: TrialConfig, out_dir: str | os.PathLike, *, store=None, cac
 
     if torch_threads:
         torch.set_num_threads(torch_threads)
-    task, method, config, resolved = resolve_config(trial)
+    resolved_trial = resolve(trial)
+    resolved = resolved_trial.resolved
     run = RunDir(Path(out_dir))
     done = _already_complete(run, resolved, progress)
     if done is not None:
@@ -292,7 +212,8 @@ def run_trial(trial: TrialConfig, out_dir: str | os.PathLike, *, store=None, cac
         prov["started"] = started
         atomic_write_json(run.provenance, prov)
         try:
-            summary = _train(trial, task, method, config, resolved, run, store, cache_dir, progress, on_eval)
+            summary = _train(resolved_trial, run, store=store, cache_dir=cache_dir, progress=progress,
+                             on_eval=on_eval)
         except (UserError, KeyboardInterrupt):
             raise
         except Exception as exc:
@@ -344,28 +265,26 @@ def _value_targets(row: dict[str, Any]) -> dict[str, float]:
             if k.endswith(("return_target_max", "return_target_peak")) and isinstance(v, (int, float))}
 
 
-def _train(trial, task, method, config, resolved, run: RunDir, store, cache_dir, progress, on_eval):
+def _train(resolved_trial: ResolvedTrial, run: RunDir, *, store, cache_dir: Path | None, progress: bool,
+           on_eval: Callable[[dict[str, Any]], None] | None) -> dict[str, Any]:
     from tqdm import tqdm
 
-    artifacts = resolve_artifacts(method.artifacts(task, config, trial.artifact_settings()), store)
-    seed_everything(trial.seed)
-    try:
-        agent = method.build_agent(task, config, trial.seed, artifacts, lambda: task.make())
-    except AssertionError as exc:  # learners (SB3) assert on their hyperparameters
-        raise UserError(f"method {trial.method}: its learner refuses these settings: {first_line(exc)}") from None
+    trial, task, method, resolved = (resolved_trial.config, resolved_trial.task, resolved_trial.method,
+                                     resolved_trial.resolved)
+    built = build(resolved_trial, store)
+    agent, artifacts = built.agent, built.artifacts
     eval_env = task.make()
 
-    ckpt_file = checkpoint_path(resolved, run.path, cache_dir)
+    ckpt_file = resolved_trial.checkpoint_path(run.path, cache_dir)
     rows: list[dict[str, Any]] = []
     steps, wall = 0, 0.0
     if ckpt_file.exists():
-        ckpt = load_checkpoint(ckpt_file)
-        if ckpt.get("config_hash") != resolved["hash"]:
-            raise UserError(f"checkpoint {ckpt_file} belongs to another config; move it away to start over")
+        ckpt = load_checkpoint(ckpt_file, resolved["hash"])
         agent.load_state_dict(ckpt["agent"])
         steps, wall, rows = int(ckpt["env_steps"]), float(ckpt["wall_s"]), list(ckpt["rows"])
         atomic_write_csv(run.metrics, rows, METRIC_COLUMNS)  # drop rows written after the checkpoint
         print(f"{run.path}: resuming at {steps} env steps from {ckpt_file}", file=sys.stderr)
+    warn_if_dirty(str(run.path))  # here, once nothing refuses the trial any more: a refusal stays one line
 
     from torch.utils.tensorboard import SummaryWriter
 

@@ -103,6 +103,17 @@ def canonical_json(obj: Any) -> str:
     return json.dumps(_plain(obj), sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
+def digest(obj: Any, *, plain: bool = True) -> str:
+    """The project's one content hash: sha256 over sorted-key, compact JSON, its first 16 hex digits (64 bits:
+    collisions are not a practical concern here).
+
+    ``plain`` (artifact keys): the values are normalised first (:func:`canonical_json`: 1.0 and 1 hash alike,
+    numpy values and paths as plain JSON, NaN refused). ``plain=False`` (trial config hashes): the JSON as
+    ``json.dumps`` writes it, other objects by ``str``; the committed trials' hashes were computed so."""
+    text = canonical_json(obj) if plain else json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
 class ArtifactStore:
     """A directory of content-addressed artifacts.
 
@@ -137,8 +148,7 @@ class ArtifactStore:
         """The artifact's key: sha256 over the canonical JSON of (kind, version, params), 16 hex digits
         shown (64 bits: collisions are not a practical concern for a cache)."""
         _check_kind(kind)
-        blob = canonical_json({"kind": kind, "version": version, "params": params})
-        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+        return digest({"kind": kind, "version": version, "params": params})
 
     def path(self, kind: str, key: str) -> Path:
         """Where the artifact ``key`` of ``kind`` lives (whether or not it exists yet)."""

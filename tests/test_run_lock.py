@@ -52,7 +52,7 @@ def dead_pid() -> int:
 def fake_train(seen: list, finish: bool = True):
     """A stand-in for the runner's training: notes the run lock's holder, returns a summary (and writes it
     when ``finish``)."""
-    def train(trial, task, method, config, resolved, run, *rest):
+    def train(trial, run, **kwargs):
         seen.append(json.loads((run.path / RUN_LOCK).read_text()))
         if finish:
             (run.path / "summary.json").write_text(json.dumps({"status": "complete"}))
@@ -135,7 +135,7 @@ def test_a_complete_run_is_reported_without_the_lock(tmp_path, monkeypatch):
 def test_lock_released_on_error_and_interrupt_and_retaken_in_process(tmp_path, monkeypatch):
     out = tmp_path / "run"
     for exc in (RuntimeError("boom"), KeyboardInterrupt()):
-        def boom(*a, exc=exc):
+        def boom(*a, exc=exc, **kwargs):
             assert (out / RUN_LOCK).exists()
             raise exc
         monkeypatch.setattr(runner, "_train", boom)
@@ -199,7 +199,6 @@ def test_sweep_reports_a_trial_held_elsewhere_without_retry_or_writes(tmp_path):
     """A trial whose run directory a `reskill-bench run` holds fails as it is: not retried, its files left to
     that run. The refusal comes wrapped as Ray wraps a worker's exception."""
     from ray.exceptions import RayTaskError
-    from tqdm import tqdm
 
     from reskill_bench.sweep import driver
     from reskill_bench.sweep.spec import expand, load_spec
@@ -236,8 +235,9 @@ def test_sweep_reports_a_trial_held_elsewhere_without_retry_or_writes(tmp_path):
 
     result = driver.SweepResult(total=1)
     out = tmp_path / "res"
-    driver._run_trials(FakeRay(), spec, expand(spec), out, tmp_path / "cache", None, 1, result, {}, False,
-                       lambda m: None, tqdm, "owner")
+    sweep = driver.SweepRun(spec, expand(spec), out, tmp_path / "cache", progress=False, log=lambda m: None,
+                            owner="owner")
+    driver._run_trials(FakeRay(), sweep, sweep.trials, result, {})
     assert len(submitted) == 1 and submitted[0][-1] == "owner"
     assert list(result.failed.values()) == ["another run is running on x"]
     assert not out.exists()  # nothing written for it

@@ -123,3 +123,9 @@ def test_shipped_shift_specs_expand_to_their_levels():
     axes = {split_variant(t)[0] for t in tasks}
     assert axes == {"fetch-slippery-push", "fetch-pyramid-stack"} and len(tasks) >= 10
     assert all(get_task(t).variant_of in axes for t in tasks)
+
+
+def test_shipped_metaworld_shift_spec_is_one_axis():
+    spec, _ = load_spec("shift-metaworld")
+    tasks = list(dict.fromkeys(t.task for t in expand(spec)))
+    assert {get_task(t).variant_of for t in tasks} == {"metaworld-slippery-push"} and len(tasks) >= 5

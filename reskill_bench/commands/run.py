@@ -46,7 +46,8 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     import pydantic
 
-    from reskill_bench.runner import TrialConfig, default_cache_dir, resolve_config, run_trial
+    from reskill_bench.runner import run_trial
+    from reskill_bench.trial import TrialConfig, default_cache_dir, resolve_config
 
     eval_every = args.eval_every if args.eval_every is not None else max(1, args.steps // 10)
     try:

@@ -39,7 +39,8 @@ import yaml
 from reskill_bench.errors import UserError
 from reskill_bench.io import atomic_write_json, atomic_write_text, read_json
 from reskill_bench.methods import ArtifactSpec
-from reskill_bench.runner import RunDir, default_cache_dir
+from reskill_bench.runner import RunDir, warn_if_dirty
+from reskill_bench.trial import default_cache_dir
 from reskill_bench.lock import LockHeld, owner_token, sweep_lock
 from reskill_bench.sweep.spec import SweepSpec, Trial, expand, trial_artifacts
 
@@ -204,8 +205,8 @@ def _source(spec: ArtifactSpec) -> str:
 # -------------------------------------------------------------------------------------------------
 def _build_artifact(spec: ArtifactSpec, cache_dir: str) -> str:
     os.environ["RESKILL_BENCH_CACHE"] = cache_dir
-    from reskill_bench.runner import resolve_artifacts
     from reskill_bench.store import ArtifactStore
+    from reskill_bench.trial import resolve_artifacts
 
     return str(resolve_artifacts({"a": spec}, ArtifactStore(Path(cache_dir)))["a"])
 
@@ -214,8 +215,9 @@ def _run_trial(config_json: str, run_dir: str, cache_dir: str, threads: int,
                lock_owner: str | None = None) -> dict[str, Any]:
     os.environ["RESKILL_BENCH_CACHE"] = cache_dir
     os.environ["OMP_NUM_THREADS"] = str(threads)
-    from reskill_bench.runner import TrialConfig, run_trial
+    from reskill_bench.runner import run_trial
     from reskill_bench.store import ArtifactStore
+    from reskill_bench.trial import TrialConfig
 
     Path(run_dir).mkdir(parents=True, exist_ok=True)
     atomic_write_text(Path(run_dir) / ".worker.pid", f"{os.getpid()}\n")
@@ -276,7 +278,6 @@ def run_sweep(spec: SweepSpec, out_dir: str | os.PathLike, *, address: str | Non
               parallel: int | None = None, cache_dir: Path | None = None, progress: bool = True,
               spec_text: str | None = None, log: Callable[[str], None] | None = None) -> SweepResult:
     """Run every trial of ``spec`` that is not complete yet; see the module docstring."""
-    from tqdm import tqdm
 
     log = log or (lambda msg: print(msg, file=sys.stderr))
     out_dir = Path(out_dir).resolve()
@@ -286,17 +287,37 @@ def run_sweep(spec: SweepSpec, out_dir: str | os.PathLike, *, address: str | Non
         check_cpus(spec.resources.cpus_per_trial, os.cpu_count() or 1, "this machine")
     out_dir.mkdir(parents=True, exist_ok=True)
     with sweep_lock(out_dir, log) as lock:
-        return _run_locked(spec, trials, out_dir, cache, address, parallel, progress, spec_text, log, tqdm,
-                           owner_token(lock))
+        return _run_locked(SweepRun(spec, trials, out_dir, cache, address=address, parallel=parallel,
+                                    progress=progress, spec_text=spec_text, log=log, owner=owner_token(lock)))
 
 
-def _run_locked(spec, trials, out_dir: Path, cache: Path, address, parallel, progress, spec_text, log,
-                tqdm, owner: str | None = None) -> SweepResult:
+@dataclass(frozen=True)
+class SweepRun:
+    """What one invocation of :func:`run_sweep` works with, once resolved."""
+
+    spec: SweepSpec
+    trials: list[Trial]
+    out_dir: Path
+    cache: Path
+    address: str | None = None
+    parallel: int | None = None
+    progress: bool = True
+    spec_text: str | None = None
+    log: Callable[[str], None] = lambda msg: print(msg, file=sys.stderr)
+    owner: str | None = None  # the sweep lock's owner token (trials' run locks name it)
+
+    @property
+    def threads(self) -> int:
+        return self.spec.resources.cpus_per_trial
+
+
+def _run_locked(sweep: SweepRun) -> SweepResult:
     from reskill_bench.store import ArtifactStore
 
+    spec, trials, out_dir, log = sweep.spec, sweep.trials, sweep.out_dir, sweep.log
     groups = classify(trials, out_dir)
     result = SweepResult(total=len(trials), skipped=[str(t.run_path) for t in groups["complete"]])
-    _write_spec(out_dir, spec, spec_text)
+    _write_spec(out_dir, spec, sweep.spec_text)
     for t in groups["stale"]:  # a changed config or artifact: keep the old run, out of the way
         log(f"{t.run_path}: {stale_reason(t, out_dir)}; the old run moves to superseded/")
         src = out_dir / t.run_path
@@ -309,17 +330,16 @@ def _run_locked(spec, trials, out_dir: Path, cache: Path, address, parallel, pro
         log(f"{len(result.skipped)} of {len(trials)} trials already complete: not run again")
     if not pending:
         return result
-
-    threads = spec.resources.cpus_per_trial
-    ray, started = _start_ray(address, threads)
-    reaper_proc = _start_reaper(ray) if started and address in (None, "", "local") else None  # a Ray of ours
+    ray, started = _start_ray(sweep.address, sweep.threads)
+    ours = started and sweep.address in (None, "", "local")
+    reaper_proc = _start_reaper(ray) if ours else None  # a Ray of ours
     try:
-        check_cpus(threads, float(ray.cluster_resources().get("CPU", 0)), "the Ray cluster")
-        store = ArtifactStore(cache)
+        check_cpus(sweep.threads, float(ray.cluster_resources().get("CPU", 0)), "the Ray cluster")
+        store = ArtifactStore(sweep.cache)
         import_shipped(out_dir, store, log)
-        failed_artifacts = _build_artifacts(ray, pending, store, cache, result, log)
-        _run_trials(ray, spec, pending, out_dir, cache, parallel, threads, result, failed_artifacts, progress,
-                    log, tqdm, owner)
+        failed_artifacts = _build_artifacts(ray, pending, store, sweep.cache, result, log)
+        warn_if_dirty(f"sweep {spec.name}")  # here, once nothing refuses the sweep: a refusal stays one line
+        _run_trials(ray, sweep, pending, result, failed_artifacts)
     except KeyboardInterrupt:
         log("interrupted: running trials stopped; completed trials are kept, the rest resume on the next run")
         raise
@@ -374,12 +394,15 @@ def _build_artifacts(ray, trials, store, cache: Path, result: SweepResult, log) 
     return failed
 
 
-def _run_trials(ray, spec, pending, out_dir, cache, parallel, threads, result, failed_artifacts, progress, log,
-                tqdm, owner: str | None = None) -> None:
+def _run_trials(ray, sweep: SweepRun, pending: list[Trial], result: SweepResult,
+                failed_artifacts: dict[str, str]) -> None:
+    from tqdm import tqdm
+
+    spec, out_dir, cache, threads, log = sweep.spec, sweep.out_dir, sweep.cache, sweep.threads, sweep.log
     cluster_cpus = int(ray.cluster_resources().get("CPU", 1))
     limit = max(1, cluster_cpus // threads)  # one trial per `cpus_per_trial` CPUs
-    if parallel:
-        limit = min(limit, parallel)
+    if sweep.parallel:
+        limit = min(limit, sweep.parallel)
     remote = ray.remote(max_retries=0)(_run_trial)
     queue = []
     for t in pending:
@@ -391,12 +414,13 @@ def _run_trials(ray, spec, pending, out_dir, cache, parallel, threads, result, f
             queue.append(t)
     attempts: dict[str, int] = {}
     running: dict[Any, Trial] = {}
-    bar = tqdm(total=len(queue), unit="trial", disable=not progress, dynamic_ncols=True, desc=f"sweep {spec.name}")
+    bar = tqdm(total=len(queue), unit="trial", disable=not sweep.progress, dynamic_ncols=True,
+               desc=f"sweep {spec.name}")
 
     def submit(t: Trial) -> None:
         attempts[str(t.run_path)] = attempts.get(str(t.run_path), 0) + 1
         ref = remote.options(num_cpus=threads).remote(t.config.model_dump_json(), str(out_dir / t.run_path),
-                                                      str(cache), threads, owner)
+                                                      str(cache), threads, sweep.owner)
         running[ref] = t
 
     def status() -> None:

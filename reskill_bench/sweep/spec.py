@@ -11,11 +11,14 @@ A spec is a ``Benchmark`` in BenchMARL's sense, tasks x methods x seeds, plus th
     budget: {env_steps: 1_000_000, eval_every: 20_000, eval_episodes: 20}
     resources: {cpus_per_trial: 1, max_retries: 1}
     artifacts: small                                     # a profile, or {profile: default, dataset_episodes: ...}
+    claims: {flagship: reskill, reference: spirl, ablations: {residual: reskill-no-residual}}  # optional
+
+``claims`` says which rows the report's claims are about (rows of ``methods``; absent: by base method,
+:mod:`reskill_bench.analysis.roles`).
 """
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -25,9 +28,11 @@ import yaml
 
 from reskill_bench.checks import (MAX_EPISODES, MAX_THREADS, SEED_MAX, SeedInt, StepsInt, bounded_float, bounded_int,
                                   int_problem, label_problem)
+from reskill_bench.analysis.roles import check_roles
 from reskill_bench.errors import UserError, close_matches, unknown_name
-from reskill_bench.methods import ARTIFACT_PROFILES, ArtifactSettings, get_method, registered_methods
-from reskill_bench.runner import TrialConfig, resolve_config
+from reskill_bench.methods import (ARTIFACT_PROFILES, ArtifactSettings, artifact_settings, get_method,
+                                   registered_methods)
+from reskill_bench.trial import TrialConfig, resolve
 from reskill_bench.tasks import get_task, list_tasks
 
 
@@ -102,6 +107,29 @@ class ArtifactsEntry(_Strict):
     noise_period: bounded_float(1.0, 1e6) | None = None  # type: ignore[valid-type]
 
 
+class ClaimAblations(_Strict):
+    """The flagship's ablations by what they take away: row labels of ``methods``."""
+
+    residual: str | None = None
+    prior: str | None = None
+
+    @pydantic.model_serializer(mode="wrap")
+    def _named_only(self, handler):
+        return {k: v for k, v in handler(self).items() if v is not None}
+
+
+class Claims(_Strict):
+    """Which rows the report's claims are about (``reskill_bench.analysis.roles``); a role left out is absent."""
+
+    flagship: str | None = None
+    reference: str | None = None
+    ablations: ClaimAblations = ClaimAblations()
+
+    @pydantic.model_serializer(mode="wrap")
+    def _named_only(self, handler):  # sweep.yaml writes the roles given, as given
+        return {k: v for k, v in handler(self).items() if v is not None and v != {}}
+
+
 class SweepSpec(_Strict):
     name: str
     description: str = ""
@@ -111,6 +139,24 @@ class SweepSpec(_Strict):
     budget: Budget
     resources: Resources = Resources()
     artifacts: str | ArtifactsEntry = "default"
+    claims: Claims | None = None
+
+    @pydantic.model_serializer(mode="wrap")
+    def _without_absent_claims(self, handler):  # a spec without the section resolves as it did before it
+        data = handler(self)
+        if self.claims is None:
+            data.pop("claims", None)
+        return data
+
+    @pydantic.field_validator("claims")
+    @classmethod
+    def _claims_name_rows(cls, value: Claims | None, info: pydantic.ValidationInfo) -> Claims | None:
+        methods = info.data.get("methods")
+        if value is not None and methods is not None:  # without valid methods that error is reported
+            named = {"flagship": value.flagship, "reference": value.reference,
+                     "residual": value.ablations.residual, "prior": value.ablations.prior}
+            check_roles({k: v for k, v in named.items() if v is not None}, methods)
+        return value
 
     @pydantic.field_validator("artifacts", mode="before")
     @classmethod
@@ -152,9 +198,7 @@ class SweepSpec(_Strict):
         entry = ArtifactsEntry(profile=self.artifacts) if isinstance(self.artifacts, str) else self.artifacts
         if entry.profile not in ARTIFACT_PROFILES:
             raise unknown_name("artifact profile (artifacts.profile)", entry.profile, ARTIFACT_PROFILES)
-        base = ARTIFACT_PROFILES[entry.profile]
-        changes = {k: v for k, v in entry.model_dump().items() if k != "profile" and v is not None}
-        return dataclasses.replace(base, **changes)
+        return artifact_settings(entry.profile, **{k: v for k, v in entry.model_dump().items() if k != "profile"})
 
 
 @dataclass(frozen=True)
@@ -304,8 +348,8 @@ def _fields_at(loc: tuple) -> list[str]:
                 model = ArtifactsEntry
             continue
         ann = field.annotation
-        model = next((m for m in (Budget, Resources, ArtifactsEntry, SweepMethod) if m is ann or
-                      m in getattr(ann, "__args__", ())), None)
+        models = (Budget, Resources, ArtifactsEntry, SweepMethod, Claims, ClaimAblations)
+        model = next((m for m in models if m is ann or m in getattr(ann, "__args__", ())), None)
         if part == "methods":
             model = SweepMethod
     return sorted(getattr(model, "model_fields", {})) if model is not None else []
@@ -345,21 +389,20 @@ def expand(spec: SweepSpec) -> list[Trial]:
                                      checkpoint_every=spec.budget.checkpoint_every, settings=dict(entry.set),
                                      artifacts=settings)
                 try:
-                    task_spec, method, method_config, resolved = resolve_config(config)
+                    resolved = resolve(config)
                 except UserError as exc:
                     raise UserError(f"methods.{label}.set: {exc}") from None
                 try:  # what the trial needs must exist for its task (skills need a demonstration task)
-                    method.artifacts(task_spec, method_config, settings)
+                    resolved.artifacts()
                 except UserError as exc:
                     raise UserError(f"methods.{label} on {task}: {exc}") from None
-                trials.append(Trial(task, label, seed, config, resolved["hash"]))
+                trials.append(Trial(task, label, seed, config, resolved.hash))
     return trials
 
 
 def trial_artifacts(trial: Trial):
     """The artifact specs a trial needs, by name (from its method)."""
-    task, method, config, _ = resolve_config(trial.config)
-    return method.artifacts(task, config, trial.config.artifact_settings())
+    return resolve(trial.config).artifacts()
 
 
 __all__ = ["SweepSpec", "Trial", "expand", "load_spec", "resolve_spec_path", "trial_artifacts", "get_method"]
