@@ -1,7 +1,7 @@
 # Shift severity on Meta-World: push-v3's sliding friction scaled level by level, from the stock table to
-# where Meta-World's own push expert fails (noise-free, 50 episodes: 0.92 at 1.0, 0.90 at 0.5, 0.64 at 0.35,
-# 0.30 at 0.25 (the released slippery push), 0.14 at 0.15, 0.12 at 0.1). Per level,
-# experiments/shift_levels.py measures the expert and the skills' oracle on 100 episodes (levels.json).
+# where Meta-World's own push expert fails (noise-free, 100 episodes: 0.94 at 1.0, 0.91 at 0.5, 0.61 at 0.35,
+# 0.30 at 0.25 (the released slippery push), 0.11 at 0.15, 0.09 at 0.1). Those figures, and the skills'
+# oracle per level, are levels.json (experiments/shift_levels.py).
 #
 # Arms: ReSkill and its no-residual ablation, skills from metaworld-push (the ports-metaworld model: 2,000
 # expert episodes, 10 epochs; shipped in artifacts/). The residual's gate is the same at every level, the
