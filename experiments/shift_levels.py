@@ -30,6 +30,7 @@ from reskill_bench.io import atomic_write_json
 from reskill_bench.reskill.build import MODEL_FILE
 from reskill_bench.reskill.fidelity import measure_fidelity
 from reskill_bench.reskill.model import load_skill_model
+from reskill_bench.runner import git_state
 from reskill_bench.trial import resolve_artifacts
 from reskill_bench.store import ArtifactStore
 from reskill_bench.sweep.driver import import_shipped
@@ -82,9 +83,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{task}: demonstrator {fid['demonstrator_success']:.2f}, oracle {fid['oracle_success']:.2f}",
               flush=True)
         args.out.mkdir(parents=True, exist_ok=True)
+        commit, dirty = git_state(Path(__file__).resolve().parents[1])
         atomic_write_json(target, {"format": FORMAT, "version": VERSION, "episodes": args.episodes,
                                    "seed": args.seed, "command": shlex.join(["python", *sys.argv]),
-                                   "levels": levels})
+                                   "git_commit": commit, "git_dirty": dirty, "levels": levels})
     return 0
 
 
