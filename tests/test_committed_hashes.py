@@ -75,6 +75,8 @@ def test_committed_report_regenerates_byte_for_byte(out: Path, tmp_path: Path):
     copy = tmp_path / out.name
     (copy / "runs").mkdir(parents=True)
     shutil.copy(out / "sweep.yaml", copy / "sweep.yaml")
+    if (out / "levels.json").is_file():  # a shift sweep's measured levels, which its dose-response table joins
+        shutil.copy(out / "levels.json", copy / "levels.json")
     for summary in (out / "runs").rglob("summary.json"):  # complete runs only: what a commit holds
         run = summary.parent
         shutil.copytree(run, copy / run.relative_to(out), ignore=shutil.ignore_patterns("tb", ".*"))
