@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import shlex
 import sys
 from pathlib import Path
@@ -39,15 +40,15 @@ from reskill_bench.sweep.spec import expand, load_spec, trial_artifacts
 FORMAT, VERSION = "reskill-bench/shift-levels", 1
 
 
-def skill_model_of(trials, task: str, store: ArtifactStore) -> tuple[Path, str] | None:
-    """The built skill model (its directory and key) of the first trial on ``task`` that uses one."""
+def skill_model_of(trials, task: str, store: ArtifactStore) -> Path | None:
+    """The built skill model's directory (named by its key) of the first trial on ``task`` that uses one."""
     for trial in trials:
         if trial.task != task:
             continue
         specs = trial_artifacts(trial)
         if "skill_model" in specs:
             path = resolve_artifacts({"skill_model": specs["skill_model"]}, store)["skill_model"]
-            return Path(path), Path(path).name
+            return Path(path)
     return None
 
 
@@ -69,17 +70,16 @@ def main(argv: list[str] | None = None) -> int:
     doc = json.loads(target.read_text()) if target.is_file() else {}
     levels = dict(doc.get("levels", {})) if doc.get("episodes") == args.episodes else {}
     for task in tasks:
-        found = skill_model_of(trials, task, store)
-        if found is None:
+        path = skill_model_of(trials, task, store)
+        if path is None:
             print(f"{task}: no trial of the spec uses a skill model; skipped", file=sys.stderr)
             continue
-        path, key = found
         model = load_skill_model(path / MODEL_FILE)
         fid = measure_fidelity(model, task, episodes=args.episodes, seed=args.seed)
         levels[task] = {"demonstrator": fid["demonstrator_success"], "oracle": fid["oracle_success"],
-                        "ratio": None if fid["ratio"] != fid["ratio"] else fid["ratio"],
-                        "ratio_ci": None if fid["ratio"] != fid["ratio"] else fid["ratio_ci"],
-                        "skill_model": key.rsplit("-", 1)[-1]}
+                        "ratio": None if math.isnan(fid["ratio"]) else fid["ratio"],
+                        "ratio_ci": None if math.isnan(fid["ratio"]) else fid["ratio_ci"],
+                        "skill_model": path.name}
         print(f"{task}: demonstrator {fid['demonstrator_success']:.2f}, oracle {fid['oracle_success']:.2f}",
               flush=True)
         args.out.mkdir(parents=True, exist_ok=True)

@@ -36,14 +36,12 @@ class Policy:
 def _moved_checkpoint(cache_dir: Path, config_hash: str, summary: dict[str, Any]) -> Path | None:
     """A checkpoint of this config whose last row matches the run's summary: the run directory was moved
     (checkpoints are named by the run directory's absolute path as well as the config hash)."""
-    import torch
+    from reskill_bench.trial import load_checkpoint
 
     for path in sorted((cache_dir / "checkpoints").glob("*/checkpoint.pt")):
         try:
-            ckpt = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception:  # noqa: BLE001  (a torn or foreign file is simply not this run's)
-            continue
-        if not isinstance(ckpt, dict):
+            ckpt = load_checkpoint(path)
+        except UserError:  # a torn or foreign file is simply not this run's
             continue
         rows = ckpt.get("rows") or [{}]
         if (ckpt.get("config_hash") == config_hash
