@@ -11,6 +11,7 @@ the RL agents (the skills executed in their first env steps).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import torch
@@ -118,3 +119,55 @@ def run_skill_analysis(model: SkillModel, env, *, samples: int, seed: int = 0, s
         if progress is not None:
             progress.update(1)
     return out
+
+
+# ----------------------------------------------------------------------------------------------------
+# Where N(0, I) draws fall relative to the skills the demonstrations occupy
+# ----------------------------------------------------------------------------------------------------
+def latent_spread(means: np.ndarray, log_stds: np.ndarray | None = None) -> dict[str, Any]:
+    """How far the posterior means of demonstration windows ``[N, dz]`` spread in latent space.
+
+    ``mean_std`` is the per-dimension standard deviation averaged over dimensions: about 1 when the
+    aggregate posterior matches N(0, I) in scale, far below 1 when the skills occupy a small ball that
+    N(0, I) draws mostly miss, far above 1 when they spread beyond it. ``posterior_std`` is the mean of
+    exp(log-std), the width of each window's own posterior.
+    """
+    mu = np.asarray(means, dtype=np.float64)
+    if mu.ndim != 2 or mu.shape[0] < 2:
+        raise ValueError(f"means must have shape (N >= 2, dz), got {mu.shape}")
+    std = mu.std(axis=0)
+    out: dict[str, Any] = {"std_per_dim": std.tolist(), "mean_std": float(std.mean()),
+                           "mean_norm": float(np.linalg.norm(mu, axis=1).mean())}
+    if log_stds is not None:
+        out["posterior_std"] = float(np.exp(np.asarray(log_stds, dtype=np.float64)).mean())
+    return out
+
+
+def _nearest(queries: np.ndarray, points: np.ndarray, *, exclude_self: bool = False,
+             chunk: int = 1024) -> np.ndarray:
+    """Euclidean distance from each query to its nearest point (to the nearest other one when the queries
+    are the points themselves)."""
+    out = np.empty(len(queries))
+    for lo in range(0, len(queries), chunk):
+        q = queries[lo:lo + chunk]
+        d2 = (q * q).sum(1)[:, None] - 2.0 * q @ points.T + (points * points).sum(1)[None, :]
+        if exclude_self:
+            d2[np.arange(len(q)), np.arange(lo, lo + len(q))] = np.inf
+        out[lo:lo + chunk] = np.sqrt(np.maximum(d2.min(axis=1), 0.0))
+    return out
+
+
+def outside_fraction(draws: np.ndarray, means: np.ndarray, quantile: float = 0.95) -> float:
+    """The fraction of latent ``draws [M, dz]`` that fall outside the demonstrations' posterior means
+    ``[N, dz]``: a draw is outside when its nearest mean is farther away than the ``quantile`` of the means'
+    own nearest-neighbour distances (each mean to the nearest other). Draws from the aggregate posterior
+    itself score about ``1 - quantile``; draws far from every demonstrated skill score near 1.
+    """
+    mu = np.asarray(means, dtype=np.float64)
+    z = np.asarray(draws, dtype=np.float64)
+    if mu.ndim != 2 or z.ndim != 2 or mu.shape[1] != z.shape[1] or len(mu) < 2:
+        raise ValueError(f"draws {z.shape} and means {mu.shape} must be (M, dz) and (N >= 2, dz)")
+    if not 0.0 < quantile < 1.0:
+        raise ValueError(f"quantile must lie in (0, 1), got {quantile}")
+    radius = np.quantile(_nearest(mu, mu, exclude_self=True), quantile)
+    return float(np.mean(_nearest(z, mu) > radius))
