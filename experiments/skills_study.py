@@ -221,6 +221,7 @@ def plot(rows: list[dict], path: Path) -> Path:
         ax.set_xlabel(xlabel)
         ax.grid(alpha=0.3)
     axes[0].set_xscale("log")
+    axes[0].set_ylim(0.0, 1.0)
     axes[0].set_ylabel(f"meaningful skills ({MEANINGFUL_TASK})")
     axes[0].legend(frameon=False)
     fig.tight_layout()
