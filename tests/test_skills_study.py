@@ -70,3 +70,17 @@ def test_study_trains_measures_resumes_and_reports(tmp_path, monkeypatch, capsys
     assert (out / "table.md").read_text() == table
     assert study.main(["--out", str(out), "--only", "nope"]) == 2
     assert "unknown model label(s) nope" in capsys.readouterr().err
+
+
+def test_committed_table_regenerates_from_the_committed_rows(tmp_path):
+    committed = ROOT / "results" / "skills-study"
+    if not (committed / "models").is_dir():
+        pytest.skip("no committed skills-study rows yet")
+    study = _study()
+    out = tmp_path / "study"
+    (out / "models").mkdir(parents=True)
+    for row in (committed / "models").glob("*.json"):
+        (out / "models" / row.name).write_bytes(row.read_bytes())
+    study.write_report(out, plots=False)
+    for name in ("table.md", "table.csv"):
+        assert (out / name).read_text() == (committed / name).read_text(), name
