@@ -41,6 +41,7 @@ import numpy as np
 import torch
 
 import reskill_bench  # noqa: F401
+from reskill_bench.analysis.tables import markdown
 from reskill_bench.io import atomic_write_csv, atomic_write_json, atomic_write_text
 from reskill_bench.runner import git_state
 
@@ -190,10 +191,8 @@ def write_report(out: Path, plots: bool = True) -> list[Path]:
     if not rows:
         raise SystemExit(f"no rows under {out / 'models'}: nothing to report")
     flat = table_rows(rows)
-    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
-    lines += ["| " + " | ".join(str(f[c]) for c in COLUMNS) + " |" for f in flat]
     written = [out / "table.md", out / "table.csv"]
-    atomic_write_text(written[0], "\n".join(lines) + "\n")
+    atomic_write_text(written[0], markdown(COLUMNS, [[str(f[c]) for c in COLUMNS] for f in flat]))
     atomic_write_csv(written[1], flat, COLUMNS)
     if plots:
         written.append(plot(rows, out / "meaningful_vs_spread.png"))
