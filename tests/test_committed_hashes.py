@@ -85,3 +85,18 @@ def test_committed_report_regenerates_byte_for_byte(out: Path, tmp_path: Path):
     assert sorted(p.name for p in (copy / "tables").iterdir()) == committed
     for name in committed:
         assert (copy / "tables" / name).read_bytes() == (out / "tables" / name).read_bytes(), name
+
+
+ARCHIVES = sorted(p for p in RESULTS.rglob("artifacts/*.tar.gz") if "superseded" not in p.relative_to(RESULTS).parts)
+
+
+@pytest.mark.parametrize("archive", ARCHIVES, ids=lambda p: str(p.relative_to(RESULTS)))
+def test_shipped_artifact_is_verified_on_import(archive: Path, tmp_path: Path):
+    """A shipped artifact is what a resumed sweep trains on: its archive must list every file's SHA-256, so
+    that import checks each one (an archive without them is imported unchecked, with only a note)."""
+    from reskill_bench.store import ArtifactStore
+
+    notes: list[str] = []
+    kind, key, new = ArtifactStore(tmp_path / "store").import_artifact(archive, note=notes.append)
+    assert new and not notes, notes
+    assert archive.name == f"{kind}-{key}.tar.gz"
