@@ -117,6 +117,19 @@ def test_probability_of_improvement_known_samples():
     assert stats.probability_of_improvement(x, y) + stats.probability_of_improvement(y, x) == pytest.approx(1.0)
 
 
+
+def test_seeds_to_decide():
+    E = stats.Estimate
+    assert stats.seeds_to_decide(E(0.4, 0.0, 0.8), 4) == 64  # half-width 0.4 towards 0.5, gap 0.1: 4 x 4^2
+    assert stats.seeds_to_decide(E(0.52, 0.31, 0.74), 9) == 993  # the lower side faces 0.5: 9 x (0.21/0.02)^2
+    assert stats.seeds_to_decide(E(0.83, 0.5, 1.0), 3) == 4  # at the line and undecided: more than it has
+    assert stats.seeds_to_decide(E(0.9, 0.6, 1.0), 3) == 3  # decided already
+    assert stats.seeds_to_decide(E(0.3, 0.1, 0.5), 5) == 5  # not supported: decided
+    assert stats.seeds_to_decide(E(0.5, 0.0, 1.0), 5) is None  # at 0.5: no count decides it
+    assert stats.seeds_to_decide(E(math.nan, math.nan, math.nan), 5) is None
+    narrow, wide = stats.seeds_to_decide(E(0.6, 0.45, 0.75), 5), stats.seeds_to_decide(E(0.6, 0.3, 0.9), 5)
+    assert 5 < narrow < wide
+
 def test_bootstrap_is_seeded_and_stratified():
     rng = np.random.default_rng(123)
     per_task = [rng.random(5), rng.random(7)]

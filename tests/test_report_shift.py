@@ -119,7 +119,7 @@ def test_verdict_per_level(reported):
     assert list(rows) == ["1.0", "0.25", "0.1"]  # the spec's order
     assert rows["0.1"][-1] == "supported" and rows["0.1"][-2] == "1.00 [1.00, 1.00]"
     assert rows["1.0"][-1] == "not supported" and rows["1.0"][-2] == "0.50 [0.50, 0.50]"  # a tie
-    assert rows["0.25"][-1] == "inconclusive"
+    assert rows["0.25"][-1] == "inconclusive (P at 0.5: more seeds decide it only if P moves)"  # a tie: 0.50
     # level, demonstrator, oracle, then every row of the sweep: IQM [CI] (runs)
     assert rows["0.1"][:6] == ["0.1", "0.08", "0.05", "1.00 [0.75, 1.00] (4)", "0.00 [0.00, 0.25] (4)",
                                "0.50 [0.50, 0.50] (4)"]

@@ -89,6 +89,12 @@ def improvement_verdict(p: stats.Estimate) -> str:
     return NOT_SUPPORTED if p.hi <= 0.5 else INCONCLUSIVE
 
 
+def _to_decide(p: stats.Estimate, seeds: int) -> str:
+    """How many seeds would turn an inconclusive P(ReSkill > ablation) into a verdict, if it stayed put."""
+    n = stats.seeds_to_decide(p, seeds)
+    return "P at 0.5: more seeds decide it only if P moves" if n is None else f"~{n} seeds per task and arm to decide"
+
+
 def _fmt(e: stats.Estimate | None, digits: int = 2) -> str:
     if e is None or math.isnan(e.value):
         return "n/a"
@@ -167,10 +173,12 @@ def claims(runs: Sequence[Run], methods: dict[str, str], tasks: Sequence[str], g
             p = stats.probability_of_improvement_ci(x, y, **kw)
             mine = stats.iqm_ci(x, **kw) if any(v.size for v in x) else None
             theirs = stats.iqm_ci(y, **kw) if any(v.size for v in y) else None
-            rows.append(Claim(
-                f"ReSkill does better than without its {what}", task, "ReSkill better",
-                f"P(ReSkill > {other}) on {name} {_fmt(p)}; IQM {_fmt(mine)} vs {_fmt(theirs)}",
-                improvement_verdict(p)))
+            verdict = improvement_verdict(p)
+            measured = f"P(ReSkill > {other}) on {name} {_fmt(p)}; IQM {_fmt(mine)} vs {_fmt(theirs)}"
+            if verdict == INCONCLUSIVE:
+                measured += "; " + _to_decide(p, min(v.size for v in (*x, *y)))
+            rows.append(Claim(f"ReSkill does better than without its {what}", task, "ReSkill better", measured,
+                              verdict))
     return rows
 
 

@@ -23,7 +23,7 @@ from typing import Any
 
 from reskill_bench.analysis import stats
 from reskill_bench.analysis.cells import complete_by_cell, drop_nan, per_task
-from reskill_bench.analysis.claims import improvement_verdict
+from reskill_bench.analysis.claims import INCONCLUSIVE, improvement_verdict
 from reskill_bench.analysis.curves import Run
 from reskill_bench.analysis.roles import Roles, default_roles
 from reskill_bench.errors import UserError
@@ -71,6 +71,8 @@ class DoseRow:
     pair: tuple[str, str] | None = None  # (ReSkill's row, the no-residual row) when the sweep has both
     improvement: stats.Estimate | None = None  # P(ReSkill > no-residual) on final success
     verdict: str = ""  # improvement_verdict(improvement); empty without the pair
+    #: for an inconclusive verdict, :func:`~.stats.seeds_to_decide` per arm (None: the estimate is at 0.5)
+    seeds_to_decide: int | None = None
     level: LevelInfo | None = None  # from levels.json, when it has this level
 
 
@@ -151,14 +153,17 @@ def dose_response(runs: Sequence[Run], methods: Mapping[str, str], axes: Sequenc
     for axis in axes:
         for task, value in axis.levels:
             finals = {m: drop_nan(per_task(by, [task], m, _final)) for m in labels if (task, m) in named}
-            p = verdict = None
+            n = {m: int(sum(a.size for a in x)) for m, x in finals.items()}
+            p = verdict = decide = None
             if pair is not None and all(m in finals for m in pair):
                 p = stats.probability_of_improvement_ci(finals[pair[0]], finals[pair[1]], **kw)
                 verdict = improvement_verdict(p)
+                if verdict == INCONCLUSIVE:
+                    decide = stats.seeds_to_decide(p, min(n[m] for m in pair))
             rows.append(DoseRow(axis.base, axis.param, task, value,
-                                {m: stats.iqm_ci(x, **kw) for m, x in finals.items()},
-                                {m: int(sum(a.size for a in x)) for m, x in finals.items()},
-                                pair if p is not None else None, p, verdict or "", info.get(canonical(task))))
+                                {m: stats.iqm_ci(x, **kw) for m, x in finals.items()}, n,
+                                pair if p is not None else None, p, verdict or "", decide,
+                                info.get(canonical(task))))
     return rows
 
 

@@ -351,10 +351,26 @@ def probability_of_improvement_ci(x: PerTask, y: PerTask, **kw) -> Estimate:
     return bootstrap_pair_ci(x, y, probability_of_improvement, **kw)
 
 
+
+def seeds_to_decide(p: Estimate, n: int, threshold: float = 0.5) -> int | None:
+    """Seeds per arm at which an interval that holds ``threshold`` would stop holding it, were the estimate
+    to stay at ``p.value``: the CI's half-width on the side facing ``threshold`` scaled as 1 / sqrt(n) (as a
+    bootstrap interval's does once n is not tiny), i.e. ``n * (half_width / |value - threshold|)^2``, rounded
+    up, and more than ``n`` while the interval holds the threshold. A rough planning figure, not a power
+    analysis. None when the estimate sits at the threshold (more seeds decide it only if the estimate moves) or
+    nothing was measured; ``n`` when the interval already excludes the threshold."""
+    gap = p.value - threshold
+    if n < 1 or not all(map(math.isfinite, (p.value, p.lo, p.hi))) or abs(gap) < 1e-12:
+        return None
+    half = p.value - p.lo if gap > 0 else p.hi - p.value
+    if (p.lo > threshold) if gap > 0 else (p.hi <= threshold):
+        return n
+    return max(n + 1, math.ceil(n * (half / abs(gap)) ** 2 - 1e-9))  # still undecided at n: more than n
+
 __all__ = [
     "DEFAULT_REPS", "DEFAULT_SEED", "Estimate", "aggregate_median", "auc", "bootstrap_ci", "bootstrap_pair_ci",
     "bootstrap_tasks_ci", "censored_median", "fraction_ci",
     "iqm", "iqm_ci", "percentile_interval", "probability_of_improvement",
-    "probability_of_improvement_ci", "ratio_bounds", "reached", "steps_ratio_ci", "steps_summary_ci",
+    "probability_of_improvement_ci", "ratio_bounds", "reached", "seeds_to_decide", "steps_ratio_ci", "steps_summary_ci",
     "steps_to_threshold", "stratified_resample",
 ]

@@ -227,7 +227,10 @@ def claims_markdown(rep: Report) -> str:
             f"`{INCONCLUSIVE}` (the CI straddles the line), `{NOT_MEASURABLE}` (no figure within the budget). "
             f"Speed-up: supported when ReSkill's steps to {pct(LEVEL)} over SPiRL's has a CI below 1 that does not "
             f"exclude 1/{PAPER_SPEEDUP[0]:.0f}; not supported when its low end is above 1/{PAPER_SPEEDUP[0]:.0f}. "
-            f"Ablations: P(ReSkill > ablation) with its CI above 0.5 (supported) or at most 0.5 (not supported).")
+            f"Ablations: P(ReSkill > ablation) with its CI above 0.5 (supported) or at most 0.5 (not supported); "
+            f"an inconclusive one says how many seeds per task and arm would decide it if P stayed where it is "
+            f"(the CI's half-width towards 0.5 shrunk as 1 / sqrt(seeds): a planning figure, not a power "
+            f"analysis).")
     header = ["claim", "task", "paper", "measured here", "verdict"]
     rows = [[r.claim, r.task, r.paper, r.measured, r.verdict] for r in rep.claims]
     title = f"# The paper's claims, {'sweeps' if rep.merged else 'sweep'} `{info.name}`"
@@ -259,13 +262,24 @@ def _shift_note(rep: Report) -> str:
                  f"with its bootstrap 95 % CI. The verdict, on whether the residual policy helps at that level, "
                  f"is read off that CI alone: `{SUPPORTED}` when its lower end is above 0.5, `{NOT_SUPPORTED}` "
                  f"when its upper end is 0.5 or below, `{INCONCLUSIVE}` when it holds 0.5 and reaches above it, "
-                 f"`{NOT_MEASURABLE}` when either row has no complete run at the level.")
+                 f"`{NOT_MEASURABLE}` when either row has no complete run at the level. Beside an `{INCONCLUSIVE}` "
+                 f"verdict, the seeds per arm that would decide it if P stayed where it is: the CI's half-width "
+                 f"towards 0.5 shrunk as 1 / sqrt(seeds) until it no longer reaches 0.5 (a planning figure, "
+                 f"not a power analysis).")
     if episodes:
         over = f"{episodes[0]} episodes a level" if len(episodes) == 1 else "the episodes its levels.json states"
         text += (f" Demonstrator and oracle: the success of the task's scripted demonstrator and of the skill "
                  f"model's oracle at the level, measured apart from the sweep over {over} (`levels.json`; `-`: no "
                  f"skill model applies, n/a: the level was not measured).")
     return text
+
+
+def _verdict(r) -> str:
+    if r.verdict != INCONCLUSIVE:
+        return r.verdict
+    if r.seeds_to_decide is None:
+        return f"{INCONCLUSIVE} (P at 0.5: more seeds decide it only if P moves)"
+    return f"{INCONCLUSIVE} (~{r.seeds_to_decide} seeds per arm to decide)"
 
 
 def shift_markdown(rep: Report) -> str:
@@ -287,7 +301,7 @@ def shift_markdown(rep: Report) -> str:
             row += [("-" if m not in r.final else f"{_ci(r.final[m]) if r.n[m] else 'n/a'} ({r.n[m]})")
                     for m in labels]
             if pair:
-                row += ["n/a", NOT_MEASURABLE] if r.improvement is None else [_ci(r.improvement), r.verdict]
+                row += ["n/a", NOT_MEASURABLE] if r.improvement is None else [_ci(r.improvement), _verdict(r)]
             body.append(row)
         text += [f"## `{base}`: {param}", "", markdown(header, body)]
     return "\n".join(text)
@@ -297,13 +311,14 @@ def shift_csv(rep: Report) -> str:
     """The dose-response rows, one per (level, method), every number in its own column."""
     cols = ["base", "param", "value", "task", "method", *(["source"] if rep.merged else []), "runs", "final_iqm",
             "final_lo", "final_hi", "improvement_of", "improvement", "improvement_lo", "improvement_hi", "verdict",
-            "demonstrator", "oracle", "ratio", "ratio_lo", "ratio_hi", "skill_model", "episodes"]
+            "seeds_to_decide", "demonstrator", "oracle", "ratio", "ratio_lo", "ratio_hi", "skill_model", "episodes"]
     out = [cols]
     for r in rep.dose:
         p, lv = r.improvement, r.level
-        pair = ["", "", "", "", ""]
+        pair = ["", "", "", "", "", ""]
         if r.pair and p is not None:
-            pair = [f"{r.pair[0]} > {r.pair[1]}", _num(p.value), _num(p.lo), _num(p.hi), r.verdict]
+            pair = [f"{r.pair[0]} > {r.pair[1]}", _num(p.value), _num(p.lo), _num(p.hi), r.verdict,
+                    "" if r.seeds_to_decide is None else r.seeds_to_decide]
         ci = lv.ratio_ci if lv is not None and lv.ratio_ci else (None, None)
         level = ["", "", "", "", "", "", ""] if lv is None else [
             _num(lv.demonstrator), _num(lv.oracle), _num(lv.ratio), _num(ci[0]), _num(ci[1]), lv.skill_model or "",
