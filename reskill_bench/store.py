@@ -252,8 +252,8 @@ class ArtifactStore:
         return out
 
     def import_artifact(self, archive_file: str | os.PathLike, *, max_bytes: int | None = None,
-                        max_file_bytes: int | None = None,
-                        note: Callable[[str], None] | None = None) -> tuple[str, str, bool]:
+                        max_file_bytes: int | None = None, note: Callable[[str], None] | None = None,
+                        require_hashes: bool = False) -> tuple[str, str, bool]:
         """Add the artifact in ``archive_file`` (written by :meth:`export_artifact`) to this store.
 
         The whole archive is read and checked before anything lands in the store (the checks:
@@ -267,8 +267,9 @@ class ArtifactStore:
 
         An archive from before file hashes were recorded is imported with the hashes of what it holds
         written into the stored manifest, and ``note`` (default: a line on stderr) is told that its files
-        could not be checked. An artifact already in the store is left as it is. Returns (kind, key,
-        whether it was imported now)."""
+        could not be checked; with ``require_hashes`` (what a sweep asks of the archives it imports by itself)
+        such an archive is refused instead, unless the store already holds its artifact, which is left as it
+        is (as any artifact already in the store is). Returns (kind, key, whether it was imported now)."""
         path = Path(archive_file)
         limits = archive.Limits.resolve(max_bytes, max_file_bytes)
         try:
@@ -281,6 +282,11 @@ class ArtifactStore:
         kind, key = found.kind, found.key
         if self._complete(kind, key):
             return kind, key, False
+        if require_hashes and not hashed:
+            raise UserError(f"cannot import artifact archive {path}: its manifest lists no file hashes (exported "
+                            f"before they were recorded), so its files cannot be checked; `reskill-bench "
+                            f"artifacts import` takes it unchecked, and `artifacts export` then writes it with "
+                            f"them; nothing imported")
         new = self._unpack(path, limits, found, None if hashed else manifest)
         if new and not hashed:
             (note or _note)(f"{path} has no file hashes (exported before they were recorded), so its files could "

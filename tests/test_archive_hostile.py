@@ -398,3 +398,21 @@ def test_a_link_left_in_the_store_by_an_old_import_is_replaced(world, tmp_path):
     assert world.import_artifact(path) == (KIND, _key(), True)
     target = world.path(KIND, _key())
     assert not target.is_symlink() and target.is_dir() and (target / "model.pt").read_bytes() == FILES["model.pt"]
+
+
+def test_a_sweep_refuses_an_old_archive_it_cannot_check(world, tmp_path):
+    """A sweep imports shipped archives by itself: one without file hashes is refused, in one line, with the
+    store left as it was; the same archive goes in through an explicit import, and is then present."""
+    from reskill_bench.sweep.driver import import_shipped
+
+    out = tmp_path / "results"
+    (out / "artifacts").mkdir(parents=True)
+    path = out / "artifacts" / f"{KIND}-{_key()}.tar.gz"
+    path.write_bytes(_gz(_tar(_members(manifest=_manifest(old=True)))))
+    before = sorted(world.root.rglob("*"))
+    with pytest.raises(UserError, match="lists no file hashes") as err:
+        import_shipped(out, world, log=lambda line: None)
+    assert "\n" not in str(err.value) and str(path) in str(err.value)
+    assert sorted(world.root.rglob("*")) == before and not world.exists(KIND, _key())
+    assert world.import_artifact(path, note=lambda line: None)[2]  # explicit: imported, with a note
+    assert import_shipped(out, world, log=lambda line: None) == []  # present now: left as it is

@@ -357,12 +357,13 @@ def import_shipped(out_dir: Path, store, log) -> list[tuple[str, str]]:
     """Import the artifact archives committed beside the results (``<out>/artifacts/*.tar.gz``, written by
     ``reskill-bench artifacts export``) that the store lacks, so a fresh machine resumes a sweep with the very
     artifacts its committed trials used instead of rebuilding them (a skill model trained on another CPU need
-    not be bit-identical). Each archive's key is checked against its manifest on import."""
+    not be bit-identical). Each archive is checked as :meth:`~reskill_bench.store.ArtifactStore.import_artifact`
+    says, and one without file hashes is refused: a sweep trains on no artifact whose files it cannot check."""
     from reskill_bench.store import ARCHIVE_SUFFIX
 
     imported = []
     for archive in sorted((out_dir / "artifacts").glob(f"*{ARCHIVE_SUFFIX}")):
-        kind, key, new = store.import_artifact(archive)
+        kind, key, new = store.import_artifact(archive, require_hashes=True)
         if new:
             log(f"imported {kind} {key} from {archive}")
             imported.append((kind, key))
