@@ -351,7 +351,6 @@ def probability_of_improvement_ci(x: PerTask, y: PerTask, **kw) -> Estimate:
     return bootstrap_pair_ci(x, y, probability_of_improvement, **kw)
 
 
-
 def seeds_to_decide(p: Estimate, n: int, threshold: float = 0.5) -> int | None:
     """Seeds per arm at which an interval that holds ``threshold`` would stop holding it, were the estimate
     to stay at ``p.value``: the CI's half-width on the side facing ``threshold`` scaled as 1 / sqrt(n) (as a
@@ -366,6 +365,7 @@ def seeds_to_decide(p: Estimate, n: int, threshold: float = 0.5) -> int | None:
     if (p.lo > threshold) if gap > 0 else (p.hi <= threshold):
         return n
     return max(n + 1, math.ceil(n * (half / abs(gap)) ** 2 - 1e-9))  # still undecided at n: more than n
+
 
 __all__ = [
     "DEFAULT_REPS", "DEFAULT_SEED", "Estimate", "aggregate_median", "auc", "bootstrap_ci", "bootstrap_pair_ci",
