@@ -89,10 +89,9 @@ def improvement_verdict(p: stats.Estimate) -> str:
     return NOT_SUPPORTED if p.hi <= 0.5 else INCONCLUSIVE
 
 
-def _to_decide(p: stats.Estimate, seeds: int) -> str:
-    """How many seeds would turn an inconclusive P(ReSkill > ablation) into a verdict, if it stayed put."""
-    n = stats.seeds_to_decide(p, seeds)
-    return "P at 0.5: more seeds decide it only if P moves" if n is None else f"~{n} seeds per task and arm to decide"
+def to_decide(n: int | None, per: str) -> str:
+    """An inconclusive P's :func:`~.stats.seeds_to_decide` figure ``n``, in words (``per``: what one seed is of)."""
+    return "P at 0.5: more seeds decide it only if P moves" if n is None else f"~{n} seeds per {per} to decide"
 
 
 def _fmt(e: stats.Estimate | None, digits: int = 2) -> str:
@@ -176,11 +175,11 @@ def claims(runs: Sequence[Run], methods: dict[str, str], tasks: Sequence[str], g
             verdict = improvement_verdict(p)
             measured = f"P(ReSkill > {other}) on {name} {_fmt(p)}; IQM {_fmt(mine)} vs {_fmt(theirs)}"
             if verdict == INCONCLUSIVE:
-                measured += "; " + _to_decide(p, min(v.size for v in (*x, *y)))
+                measured += "; " + to_decide(stats.seeds_to_decide(p, min(v.size for v in (*x, *y))), "task and arm")
             rows.append(Claim(f"ReSkill does better than without its {what}", task, "ReSkill better", measured,
                               verdict))
     return rows
 
 
 __all__ = ["Claim", "PAPER_MEANINGFUL", "PAPER_SPEEDUP", "claims", "improvement_verdict", "meaningful_verdict", "pct",
-           "speedup_verdict"]
+           "speedup_verdict", "to_decide"]

@@ -12,7 +12,7 @@ import io
 import math
 
 from reskill_bench.analysis.claims import (INCONCLUSIVE, LEVEL, NOT_MEASURABLE, NOT_SUPPORTED, PAPER_SPEEDUP,
-                                          SUPPORTED, pct)
+                                          SUPPORTED, pct, to_decide)
 from reskill_bench.analysis import stats
 from reskill_bench.analysis.cells import ALL, LEVELS, ROLE_NAMES, Cell, Report, ablation_labels, status_counts
 from reskill_bench.analysis.shift import axes_of
@@ -277,9 +277,7 @@ def _shift_note(rep: Report) -> str:
 def _verdict(r) -> str:
     if r.verdict != INCONCLUSIVE:
         return r.verdict
-    if r.seeds_to_decide is None:
-        return f"{INCONCLUSIVE} (P at 0.5: more seeds decide it only if P moves)"
-    return f"{INCONCLUSIVE} (~{r.seeds_to_decide} seeds per arm to decide)"
+    return f"{INCONCLUSIVE} ({to_decide(r.seeds_to_decide, 'arm')})"
 
 
 def shift_markdown(rep: Report) -> str:
