@@ -1,14 +1,16 @@
 """Skill models as artifacts: trained once per (dataset content, config), then reused.
 
 An artifact directory holds ``model.pt`` (the checkpoint), ``metrics.csv`` (one row per epoch),
-``config.json`` and ``tb/`` (TensorBoard event files of the same curves).
+``config.json`` and ``tb/`` (TensorBoard event files of the same curves). While one trains, the store's
+partial directory for its key holds the training state after every epoch (``resume.pt``), so a build cut
+off (Ctrl-C, a session's end) continues from its last finished epoch when asked for again.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
-import time
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +23,8 @@ KIND = "skill-model"
 #: (2: the decoder leaves the task's velocity features out unless the config's decoder_velocities)
 RECIPE_VERSION = 2
 MODEL_FILE = "model.pt"
+#: the training state of an unfinished build, in the store's partial directory for its key
+RESUME_FILE = "resume.pt"
 
 
 def dataset_hash(path: str | os.PathLike) -> str:
@@ -43,8 +47,9 @@ def artifact_params(model: str, data_hash: str, config: SkillConfig) -> dict[str
 
 
 def train_into(out_dir: Path, dataset_path: Path, config: SkillConfig, *, data_hash: str,
-               progress: bool = True) -> dict[str, Any]:
-    """Load the dataset, train, and write the artifact's files into ``out_dir``; returns manifest extras."""
+               progress: bool = True, resume_file: Path | None = None) -> dict[str, Any]:
+    """Load the dataset, train, and write the artifact's files into ``out_dir``; returns manifest extras.
+    ``resume_file`` keeps the training state between epochs (see :func:`train_skill_model`)."""
     from reskill_bench.data import load_dataset, windows_from_dataset
     from reskill_bench.reskill.model import save_skill_model
     from reskill_bench.reskill.train import train_skill_model
@@ -73,14 +78,13 @@ def train_into(out_dir: Path, dataset_path: Path, config: SkillConfig, *, data_h
             writer.flush()
 
     atomic_write_json(out_dir / "config.json", config.to_dict())
-    start = time.perf_counter()
     try:
         model, history = train_skill_model(train, val, config, progress=progress, on_epoch=on_epoch,
-                                           velocity_dims=velocity_dims)
+                                           velocity_dims=velocity_dims, resume_file=resume_file)
     finally:
         if writer is not None:
             writer.close()
-    wall = time.perf_counter() - start
+    wall = float(history[-1]["wall_s"])  # the loop's own clock, summed over the runs a resumed build took
     final = {k: v for k, v in history[-1].items()}
     meta = {
         "dataset_path": str(Path(dataset_path).expanduser().resolve()), "dataset_sha256": data_hash,
@@ -151,6 +155,11 @@ def build_skill_model(dataset_path: str | os.PathLike, config: SkillConfig, *, m
     key = store.key(KIND, params, RECIPE_VERSION)
     if store.exists(KIND, key):
         return store.path(KIND, key), False
+    # The training state outlives an interrupted build: a rerun continues from the last finished epoch.
+    partial = store.partial_dir(KIND, key)
+    partial.mkdir(parents=True, exist_ok=True)
     path = store.build(KIND, params, lambda tmp: train_into(tmp, dataset_path, config, data_hash=data_hash,
-                                                             progress=progress), RECIPE_VERSION)
+                                                             progress=progress, resume_file=partial / RESUME_FILE),
+                       RECIPE_VERSION)
+    shutil.rmtree(partial, ignore_errors=True)
     return path, True
