@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import shutil
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from importlib import metadata
@@ -40,68 +41,71 @@ ENTRY_POINT_GROUP = "reskill_bench.methods"
 class ArtifactSpec:
     """An offline prerequisite: its kind, everything that determines it, and how to build it.
 
-    ``build(out_dir, deps)`` writes the artifact's files into ``out_dir`` (a fresh directory the store renames
-    into place only when ``build`` returns), given the built paths of ``deps`` by name. The store key is the
-    hash of ``kind``, ``params`` and the deps' keys, so equal specs from different trials are built once.
+    Its store key is the hash of ``kind``, ``version`` and ``params``, with the identities of its ``deps``
+    beside the params when it has any (:meth:`key_params`): known before anything is built, so equal specs
+    from different trials are built once, and an artifact in the store is found without its dependencies
+    (a shipped skill model needs no dataset). ``build(out_dir, deps)`` writes the artifact's files into
+    ``out_dir`` (a fresh directory the store renames into place only when ``build`` returns), given the
+    paths of ``deps`` by name; :meth:`build_in` is the one place that calls it.
     """
 
     kind: str
     params: Mapping[str, Any]
-    build: Callable[[Path, Mapping[str, Path]], Any] | None = field(default=None, compare=False, repr=False)
+    build: Callable[..., Any] = field(compare=False, repr=False)
     deps: Mapping[str, ArtifactSpec] = field(default_factory=dict)
-    #: for artifacts with a store recipe of their own (datasets, skill models): ``resolver(store, deps)``
-    #: returns the built path, building through that recipe, so `collect`/`train-skills` and trials share it
-    resolver: Callable[[Any, Mapping[str, Path]], Path] | None = field(default=None, compare=False, repr=False)
-    #: for a spec with a resolver whose key still follows from its params (datasets): ``key_fn()`` -> that key
-    key_fn: Callable[[], str] | None = field(default=None, compare=False, repr=False)
-    #: for a spec with a resolver: ``locate(store)`` -> the complete artifact's path (the form the resolver
-    #: returns), or None, without building anything; it also answers :meth:`exists`
-    locate: Callable[[Any], Path | None] | None = field(default=None, compare=False, repr=False)
+    #: the recipe's version: bump it when the same params would now build something else
+    version: int | str = 1
+    #: the file of the artifact's directory its users are handed (a dataset's ``data.hdf5``); "" the directory
+    file: str = ""
+    #: ``build`` also takes ``scratch=``: a directory that outlives an interrupted build (finished chunks, a
+    #: training state) so that building again continues; removed once the artifact is complete
+    resumable: bool = field(default=False, compare=False)
     #: a method's entry that it names only so that the trial records its key (the dataset a prior was trained
     #: from: ``sweep`` re-runs a trial when that key changes) and whose path its agent never reads: it is
     #: built only when an artifact that depends on it must be built, so a store holding the shipped prior
     #: needs no dataset; the agent gets the path it has or would have in the store
     record_only: bool = field(default=False, compare=False)
 
-    def identity(self) -> str:
-        """Equal for artifacts that are the same build (used to build each once per sweep)."""
-        from reskill_bench.store import digest
+    def key_params(self) -> dict[str, Any]:
+        """What the store hashes: the params alone for an artifact without dependencies (a dataset, keyed as
+        ``collect`` keys it), else the params beside the identity of every dependency."""
+        return dict(self.params) if not self.deps else self._nested()
 
-        return digest({"kind": self.kind, **self.key_params()})
+    def _nested(self) -> dict[str, Any]:
+        # How a spec with dependencies is hashed, and how a dependency is named inside its users' keys.
+        return {"params": dict(self.params),
+                "deps": {name: {"kind": d.kind, **d._nested()} for name, d in sorted(self.deps.items())}}
+
+    def store_key(self) -> str:
+        """The store key this spec builds to: equal for the same build, so a sweep builds each once."""
+        from reskill_bench.store import ArtifactStore
+
+        return ArtifactStore.key(self.kind, self.key_params(), self.version)
+
+    def path(self, store) -> Path:
+        """Where the artifact is, or would be, in ``store``: its directory, or its :attr:`file` in it."""
+        d = store.path(self.kind, self.store_key())
+        return d / self.file if self.file else d
 
     def exists(self, store) -> bool:
-        if self.locate is not None:
-            return self.locate(store) is not None
         return store.exists(self.kind, self.store_key())
 
-    def find(self, store) -> Path | None:
-        """The complete artifact's path if the store holds it, found without touching its dependencies
-        (an artifact that exists needs none of them); None if it must be built."""
-        if self.locate is not None:
-            return self.locate(store)
-        if self.resolver is not None:  # its own recipe decides where it lives: only it can say
-            return None
-        key = self.store_key()
-        return store.path(self.kind, key) if store.exists(self.kind, key) else None
+    def build_in(self, store, deps: Mapping[str, Path]) -> Path:
+        """The artifact's :meth:`path`, built into ``store`` first if it is not complete there, given the
+        built paths of its dependencies."""
+        if not self.exists(store):
+            scratch = store.partial_dir(self.kind, self.store_key()) if self.resumable else None
+            extra = {} if scratch is None else {"scratch": scratch}
+            if scratch is not None:
+                scratch.mkdir(parents=True, exist_ok=True)
+            store.build(self.kind, self.key_params(), lambda out: self.build(Path(out), deps, **extra), self.version)
+            if scratch is not None:
+                shutil.rmtree(scratch, ignore_errors=True)
+        return self.path(store)
 
     def recorded(self) -> ArtifactSpec:
         """This spec as a :attr:`record_only` entry of a method's artifacts."""
         return dataclasses.replace(self, record_only=True)
-
-    def key_params(self) -> dict[str, Any]:
-        """What the store hashes: own params plus the identity of every dependency."""
-        return {"params": dict(self.params),
-                "deps": {name: {"kind": d.kind, **d.key_params()} for name, d in sorted(self.deps.items())}}
-
-    def store_key(self) -> str | None:
-        """The store key this spec builds to, when its params alone decide it; None for a spec with a recipe
-        of its own that says nothing (a skill model's key includes its dataset file's content hash, known
-        only once built)."""
-        if self.resolver is not None:
-            return self.key_fn() if self.key_fn is not None else None
-        from reskill_bench.store import ArtifactStore
-
-        return ArtifactStore.key(self.kind, self.key_params())
 
 
 @dataclass(frozen=True)

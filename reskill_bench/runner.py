@@ -357,6 +357,7 @@ def _train(resolved_trial: ResolvedTrial, run: RunDir, *, store, cache_dir: Path
         "status": "complete", "config_hash": resolved["hash"], "env_steps": steps, "wall_s": round(wall, 3),
         "final_success_rate": last["success_rate"], "final_return_mean": last["return_mean"],
         "evaluations": len(rows), "artifacts": {k: str(v) for k, v in artifacts.items()},
+        "artifact_versions": {k: spec.version for k, spec in resolved_trial.artifacts().items()},
     }
     for key in ("meaningful_skill_ratio",):
         if key in last:

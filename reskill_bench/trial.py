@@ -147,22 +147,11 @@ def resolve_artifacts(specs: Mapping[str, ArtifactSpec], store=None) -> dict[str
     store = store or ArtifactStore()
 
     def resolve_one(spec: ArtifactSpec) -> Path:
-        found = spec.find(store)
-        if found is not None:  # complete: its dependencies are not needed (a shipped prior, no dataset)
-            return Path(found)
-        deps = {name: resolve_one(d) for name, d in spec.deps.items()}
-        if spec.resolver is not None:
-            return Path(spec.resolver(store, deps))
-        return store.build(spec.kind, spec.key_params(), lambda out: spec.build(Path(out), deps))
+        if spec.exists(store):  # complete: its dependencies are not needed (a shipped prior, no dataset)
+            return spec.path(store)
+        return spec.build_in(store, {name: resolve_one(d) for name, d in spec.deps.items()})
 
-    paths = {name: resolve_one(spec) for name, spec in specs.items() if not spec.record_only}
-    for name, spec in specs.items():  # after the rest, which build them if they need them
-        if spec.record_only:
-            key = spec.store_key()
-            if key is None:
-                raise ValueError(f"artifact {name}: record_only needs a key that follows from its params")
-            paths[name] = Path(spec.find(store) or store.path(spec.kind, key))
-    return {name: paths[name] for name in specs}
+    return {name: spec.path(store) if spec.record_only else resolve_one(spec) for name, spec in specs.items()}
 
 
 def seed_everything(seed: int) -> None:

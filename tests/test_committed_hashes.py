@@ -100,3 +100,22 @@ def test_shipped_artifact_is_verified_on_import(archive: Path, tmp_path: Path):
     kind, key, new = ArtifactStore(tmp_path / "store").import_artifact(archive, note=notes.append)
     assert new and not notes, notes
     assert archive.name == f"{kind}-{key}.tar.gz"
+
+
+@pytest.mark.parametrize("archive", ARCHIVES, ids=lambda p: str(p.relative_to(RESULTS)))
+def test_shipped_artifact_is_one_its_committed_runs_would_use_today(archive: Path):
+    """An archive whose key no committed trial resolves to would be imported and never used: the sweep
+    resuming those results would build the artifact again instead (and not bit for bit)."""
+    from reskill_bench.trial import config_from_run, resolve
+
+    def keys(spec):
+        yield f"{spec.kind}-{spec.store_key()}"
+        for dep in spec.deps.values():
+            yield from keys(dep)
+
+    used = set()
+    for config in (archive.parent.parent / "runs").rglob("config.json"):
+        if (config.parent / "summary.json").exists() and "superseded" not in config.parts:
+            for spec in resolve(config_from_run(json.loads(config.read_text()))).artifacts().values():
+                used.update(keys(spec))
+    assert archive.name.removesuffix(".tar.gz") in used

@@ -3,6 +3,8 @@ fresh machine needs no dataset), and a record-only entry is built only when some
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from reskill_bench.methods import ARTIFACT_PROFILES, ArtifactSpec, get_method
@@ -60,7 +62,7 @@ def test_the_sweep_builds_only_what_a_missing_artifact_needs(tmp_path, monkeypat
     store = ArtifactStore(tmp_path / "store")
     specs = _specs(calls)
     monkeypatch.setattr(driver, "trial_artifacts", lambda t: specs)
-    ident = {name: spec.identity() for name, spec in specs.items()}
+    ident = {name: spec.store_key() for name, spec in specs.items()}
     assert driver.needed_artifacts(["trial"], store) == {ident["data"], ident["model"]}
     resolve_artifacts({"model": specs["model"]}, store)
     assert driver.needed_artifacts(["trial"], store) == set()
@@ -69,50 +71,104 @@ def test_the_sweep_builds_only_what_a_missing_artifact_needs(tmp_path, monkeypat
     assert driver.needed_artifacts(["trial"], other) == set()
 
 
-def test_record_only_needs_a_key_from_its_params(tmp_path):
-    spec = ArtifactSpec(kind="dataset", params={}, resolver=lambda store, deps: tmp_path).recorded()
-    with pytest.raises(ValueError, match="record_only"):
-        resolve_artifacts({"data": spec}, ArtifactStore(tmp_path / "store"))
+def _stored_skill_model(store, spec: ArtifactSpec, **extras):
+    """A skill-model artifact in the store as ``spec`` would build it (weights aside)."""
+    return store.build(spec.kind, spec.key_params(), lambda tmp: extras, spec.version)
 
 
-def _stored_skill_model(store, dataset_key: str, config, data_hash: str = "ab" * 32):
-    """A skill-model artifact as ``build_skill_model`` writes it (weights aside), trained on the store
-    dataset ``dataset_key``."""
-    params = build.artifact_params("reskill", data_hash, config)
-    dataset_path = f"/elsewhere/cache/dataset/{dataset_key}/data.hdf5"  # the machine that trained it
-    return store.build(build.KIND, params, lambda tmp: {"dataset_path": dataset_path, "dataset_sha256": data_hash},
-                       build.RECIPE_VERSION)
+def _reskill_specs():
+    method, task, settings = get_method("reskill"), get_task("fetch-slippery-push"), ARTIFACT_PROFILES["default"]
+    config = method.make_config({})
+    return method.artifacts(task, config, settings), profile_skill_config(config.skills, settings)
 
 
 def test_reskill_finds_a_shipped_skill_model_without_its_dataset(tmp_path, monkeypatch):
+    import dataclasses
+
     import reskill_bench.data.collect as collect
 
     def no_collection(*args, **kwargs):
         raise AssertionError("the dataset was collected although its skill model is in the store")
 
-    monkeypatch.setattr(collect, "collect_dataset", no_collection)
-    method, task, settings = get_method("reskill"), get_task("fetch-slippery-push"), ARTIFACT_PROFILES["default"]
-    config = method.make_config({})
-    specs = method.artifacts(task, config, settings)
+    monkeypatch.setattr(collect, "_collect_to", no_collection)
+    specs, skills = _reskill_specs()
     store = ArtifactStore(tmp_path / "store")
     assert not specs["skill_model"].exists(store)
-    skills = profile_skill_config(config.skills, settings)
-    other = _stored_skill_model(store, "0123456789abcdef", skills, "cd" * 32)  # another dataset: not this one
+    other = build.skill_model_spec(specs["dataset"], dataclasses.replace(skills, beta=skills.beta * 10))
+    _stored_skill_model(store, other)  # another config: not this one
     assert not specs["skill_model"].exists(store)
-    wanted = _stored_skill_model(store, specs["dataset"].store_key(), skills)
-    assert other != wanted and specs["skill_model"].exists(store) and not specs["dataset"].exists(store)
+    wanted = _stored_skill_model(store, specs["skill_model"])
+    assert specs["skill_model"].exists(store) and not specs["dataset"].exists(store)
     paths = resolve_artifacts(specs, store)
     assert paths["skill_model"] == wanted
-    assert paths["dataset"] == store.path("dataset", specs["dataset"].store_key())  # where it would be
+    assert paths["dataset"] == store.path("dataset", specs["dataset"].store_key()) / "data.hdf5"  # where it would be
 
 
-def test_a_skill_model_of_another_config_is_not_found(tmp_path):
-    import dataclasses
+def _version2_model(store, dataset_key: str, skills, data_hash: str = "ab" * 32):
+    """A skill model as recipe 2 stored it: keyed by its dataset's sha256, trained on store dataset ``dataset_key``."""
+    params = {"model": "reskill", "dataset_sha256": data_hash, "config": skills.to_dict()}
+
+    def files(tmp):
+        for name in (build.MODEL_FILE, "metrics.csv", "config.json"):
+            (tmp / name).write_text(f"{name} of {data_hash}")
+        return {"dataset_path": f"/elsewhere/cache/dataset/{dataset_key}/data.hdf5", "dataset_sha256": data_hash}
+
+    return store.build(build.KIND, params, files, 2)
+
+
+def test_a_recipe_2_model_of_the_same_dataset_and_config_is_adopted_not_retrained(tmp_path, monkeypatch):
+    import json
+
+    import reskill_bench.data.collect as collect
+
+    def fake_collection(params, dest, *args, **kwargs):
+        dest.write_bytes(b"demos")
+        return {"episodes": 1, "success_rate": 1.0, "total_steps": 1}
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("trained although a recipe-2 model of the same training is in the store")
+
+    monkeypatch.setattr(collect, "_collect_to", fake_collection)
+    monkeypatch.setattr(build, "train_into", no_training)
+    specs, skills = _reskill_specs()
+    store = ArtifactStore(tmp_path / "store")
+    _version2_model(store, "0123456789abcdef", skills, "cd" * 32)  # another dataset
+    old = _version2_model(store, specs["dataset"].store_key(), skills)
+    path = resolve_artifacts(specs, store)["skill_model"]
+    assert path == store.path(build.KIND, specs["skill_model"].store_key()) != old
+    assert (path / build.MODEL_FILE).read_text() == (old / build.MODEL_FILE).read_text()
+    manifest = json.loads((path / "ARTIFACT.json").read_text())
+    assert manifest["version"] == 3 and manifest["adopted_from"] == f"skill-model/{old.name} (version 2)"
+    assert manifest["dataset_sha256"] == "ab" * 32
+
+
+def test_a_dataset_file_names_its_own_store_entry(tmp_path):
+    from reskill_bench.data import collect_dataset
+    from reskill_bench.data.collect import dataset_file_spec
+    from reskill_bench.errors import UserError
 
     store = ArtifactStore(tmp_path / "store")
-    skills = profile_skill_config(get_method("reskill").make_config({}).skills, ARTIFACT_PROFILES["default"])
-    _stored_skill_model(store, "0123456789abcdef", dataclasses.replace(skills, beta=skills.beta * 10))
-    assert build.find_skill_model(store, None, "0123456789abcdef", skills) is None
-    _stored_skill_model(store, "0123456789abcdef", skills)
-    assert build.find_skill_model(store, None, "0123456789abcdef", skills) is not None
-    assert build.find_skill_model(store, None, None, skills) is None
+    stored = collect_dataset("fetch-place-multigoal", 3, seed=0, store=store, progress=False)
+    apart = collect_dataset("fetch-place-multigoal", 3, seed=0, out=tmp_path / "d.hdf5", progress=False)
+    assert dataset_file_spec(stored).store_key() == dataset_file_spec(apart).store_key() == stored.parent.name
+    with pytest.raises(UserError, match="dataset not found"):
+        dataset_file_spec(tmp_path / "missing.hdf5")
+
+    def edited(change) -> Path:
+        import json
+        import shutil
+
+        import h5py
+
+        copy = tmp_path / f"edited-{len(list(tmp_path.glob('edited-*')))}.hdf5"
+        shutil.copy(apart, copy)
+        with h5py.File(copy, "r+") as f:
+            md = json.loads(f.attrs["metadata"])
+            change(md)
+            f.attrs["metadata"] = json.dumps(md)
+        return copy
+
+    with pytest.raises(UserError, match="does not record the parameters"):
+        dataset_file_spec(edited(lambda md: md.pop("params_key")))
+    with pytest.raises(UserError, match="its metadata has been changed"):
+        dataset_file_spec(edited(lambda md: md.update(seed=7)))

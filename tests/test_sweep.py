@@ -205,6 +205,35 @@ def test_complete_trial_on_a_changed_artifact_is_stale(tmp_path):
     assert changed_artifacts(trial, RunDir(run)) == ["dataset"]
 
 
+def test_a_skill_model_key_is_compared_unless_the_summary_predates_its_key_scheme(tmp_path):
+    """Recipe 2 keyed skill models by their dataset's bytes: a summary of that time (no artifact_versions) is
+    judged by its dataset; a later one by the skill model's own key too."""
+    import json
+
+    from reskill_bench.runner import RunDir
+    from reskill_bench.sweep.driver import changed_artifacts
+    from reskill_bench.sweep.spec import trial_artifacts
+
+    path = write_spec(tmp_path / "s.yaml", methods={"reskill": {}}, seeds=1, artifacts="small")
+    (trial,) = expand(load_spec(path)[0])
+    specs = trial_artifacts(trial)
+    run = tmp_path / "results" / trial.run_path
+    run.mkdir(parents=True)
+
+    def finished(model_key: str, dataset_key: str, **extra) -> list[str]:
+        (run / "summary.json").write_text(json.dumps({"status": "complete", "config_hash": trial.config_hash,
+            "artifacts": {"skill_model": f"/c/skill-model/{model_key}",
+                          "dataset": f"/c/dataset/{dataset_key}/data.hdf5"}, **extra}))
+        return changed_artifacts(trial, RunDir(run))
+
+    model_key, data_key = specs["skill_model"].store_key(), specs["dataset"].store_key()
+    versions = {"artifact_versions": {"skill_model": 3, "dataset": 2}}
+    assert finished(model_key, data_key, **versions) == []
+    assert finished("0123456789abcdef", data_key, **versions) == ["skill_model"]
+    assert finished("0123456789abcdef", data_key) == []  # a recipe-2 key: not comparable
+    assert finished("0123456789abcdef", "fedcba9876543210") == ["dataset"]
+
+
 # ---------------------------------------------------------------------------------------------------
 # a real cluster head on 127.0.0.1
 # ---------------------------------------------------------------------------------------------------

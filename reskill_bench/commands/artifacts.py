@@ -7,7 +7,7 @@ from pathlib import Path
 
 EXAMPLES = """examples:
   reskill-bench artifacts list
-  reskill-bench artifacts export skill-model e5c6880ae80e9383 results/cpu-paper/artifacts/skills.tar.gz
+  reskill-bench artifacts export skill-model ff7e9096b8d1d4f2 results/cpu-paper/artifacts/skills.tar.gz
   reskill-bench artifacts import results/cpu-paper/artifacts/*.tar.gz
 
 An archive holds one artifact and its manifest, which records each file's size and SHA-256. Import reads

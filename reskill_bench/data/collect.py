@@ -304,19 +304,7 @@ def collect_dataset(
     if workers < 1:
         raise UserError(f"--workers must be >= 1, got {workers}")
     if out is None:
-        store = store or ArtifactStore()
-        key = store.key(DATASET_KIND, params, RECIPE_VERSION)
-        partial = store.partial_dir(DATASET_KIND, key)
-
-        def builder(tmp: Path) -> dict:
-            # The partial chunks outlive the builder: removed only once the artifact is in place.
-            md = _collect_to(params, tmp / DATA_FILE, partial, workers, progress, cleanup=False)
-            return {"episodes": md["episodes"], "success_rate": md["success_rate"],
-                    "total_steps": md["total_steps"], "harness_version": __version__}
-
-        path = store.build(DATASET_KIND, params, builder, RECIPE_VERSION)
-        shutil.rmtree(partial, ignore_errors=True)
-        return path / DATA_FILE
+        return dataset_spec(params, workers, progress).build_in(store or ArtifactStore(), {})
     dest = Path(out).expanduser()
     key = ArtifactStore.key(DATASET_KIND, params, RECIPE_VERSION)
     if dest.is_dir():
@@ -386,10 +374,54 @@ def throughput_benchmark(
 # -------------------------------------------------------------------------------------------------
 # The dataset as a method's artifact
 # -------------------------------------------------------------------------------------------------
-def stored_dataset_file(store: ArtifactStore, params: dict[str, Any]) -> Path | None:
-    """The data file of the complete store dataset with these :func:`dataset_params`, or None."""
-    key = store.key(DATASET_KIND, params, RECIPE_VERSION)
-    return store.path(DATASET_KIND, key) / DATA_FILE if store.exists(DATASET_KIND, key) else None
+def dataset_spec(params: dict[str, Any], workers: int = 1, progress: bool = False):
+    """The :class:`~reskill_bench.methods.ArtifactSpec` of the store dataset with these :func:`dataset_params`:
+    what ``collect`` without ``--out`` and every method's demonstrations build, so they share one entry.
+    Resumable: finished chunks stay in the store's partial directory until the dataset is complete."""
+    from reskill_bench.methods import ArtifactSpec
+
+    def build(out: Path, deps, scratch: Path) -> dict[str, Any]:
+        md = _collect_to(params, out / DATA_FILE, scratch, workers, progress, cleanup=False)
+        return {"episodes": md["episodes"], "success_rate": md["success_rate"], "total_steps": md["total_steps"],
+                "harness_version": __version__}
+
+    return ArtifactSpec(kind=DATASET_KIND, params=params, build=build, version=params["recipe_version"],
+                        file=DATA_FILE, resumable=True)
+
+
+def _demonstrator_order(metadata: dict[str, Any]) -> list[str]:
+    """The dataset's demonstrators in its task's order (episode i's demonstrator is drawn by position; the
+    metadata's mapping of them is written with sorted keys)."""
+    names = list(metadata["demonstrators"])
+    try:
+        order = list(get_task(metadata["task"]).demonstrators)
+    except UserError:
+        return names
+    return order if sorted(order) == sorted(names) else names
+
+
+def dataset_file_spec(path: str | os.PathLike):
+    """The :func:`dataset_spec` of a dataset file (``collect``'s, in the store or written with ``--out``), from
+    the parameters its metadata records; checked against the key it records, so a file is never taken for
+    another dataset. A file that cannot say what it holds is a UserError."""
+    from reskill_bench.data.dataset import resolve_dataset_path
+
+    path = resolve_dataset_path(path)
+    md = read_metadata(path)
+    try:
+        params = {"task": md["task"], "episodes": int(md["episodes_requested"]), "seed": md["seed"],
+                  "noise": md["noise"], "episode_end": md["episode_end"], "noise_period": md["noise_period"],
+                  "demonstrators": _demonstrator_order(md), "min_steps": md["min_steps"],
+                  "recipe_version": md["recipe_version"], "demonstrator_version": md["demonstrator_version"]}
+        recorded = md["params_key"]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise UserError(f"dataset {path} does not record the parameters it was collected with ({exc!r} missing): "
+                        f"collect it again with reskill-bench collect") from None
+    spec = dataset_spec(params)
+    if spec.store_key() != recorded:
+        raise UserError(f"dataset {path} records the key {recorded}, but its parameters give {spec.store_key()}: "
+                        f"its metadata has been changed; collect it again")
+    return spec
 
 
 def demonstration_dataset(task, settings, *, purpose: str = "learn skills from"):
@@ -400,19 +432,9 @@ def demonstration_dataset(task, settings, *, purpose: str = "learn skills from")
     one dataset per (demonstration task, size, seed) serves them all, and ``reskill-bench collect`` with the
     same parameters fills the same store entry.
     """
-    from reskill_bench.methods import ArtifactSpec
-
     source = task.name if task.role == "demonstration" else task.skills_from
     if source is None:
         raise UserError(f"task {task.name} names no demonstration task to {purpose}")
     params = dataset_params(source, settings.dataset_episodes, settings.seed, episode_end=settings.episode_end,
                             noise_period=settings.noise_period)
-    return ArtifactSpec(
-        kind=DATASET_KIND, params=params,
-        resolver=lambda store, deps: collect_dataset(source, settings.dataset_episodes, seed=settings.seed,
-                                                     workers=settings.dataset_workers, store=store, progress=False,
-                                                     episode_end=settings.episode_end,
-                                                     noise_period=settings.noise_period),
-        locate=lambda store: stored_dataset_file(store, params),
-        key_fn=lambda: ArtifactStore.key(DATASET_KIND, params, RECIPE_VERSION),
-    )
+    return dataset_spec(params, settings.dataset_workers)

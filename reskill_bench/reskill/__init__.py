@@ -66,19 +66,11 @@ class ReSkill(Method):
                                   skills=get_config(preset, skill_over))
 
     def artifacts(self, task, config: ReSkillTrialConfig, settings: ArtifactSettings) -> dict[str, ArtifactSpec]:
-        from reskill_bench.data.collect import demonstration_dataset, stored_dataset_file
-        from reskill_bench.reskill.build import build_skill_model, find_skill_model
+        from reskill_bench.data.collect import demonstration_dataset
+        from reskill_bench.reskill.build import skill_model_spec
 
-        skills = profile_skill_config(config.skills, settings)
         dataset = demonstration_dataset(task, settings)
-        data_params = dict(dataset.params)
-        model = ArtifactSpec(
-            kind="skill-model", params={"model": "reskill", "config": dataclasses.asdict(skills)},
-            deps={"dataset": dataset},
-            resolver=lambda store, deps: build_skill_model(deps["dataset"], skills, store=store)[0],
-            locate=lambda store: find_skill_model(store, stored_dataset_file(store, data_params), dataset.store_key(),
-                                                  skills),
-        )
+        model = skill_model_spec(dataset, profile_skill_config(config.skills, settings))
         return {"dataset": dataset.recorded(), "skill_model": model}
 
     def build_agent(self, task, config: ReSkillTrialConfig, seed, artifacts, env_fn):

@@ -1,4 +1,4 @@
-"""Skill models as artifacts: trained once per (dataset content, config), then reused.
+"""Skill models as artifacts: trained once per (dataset, config), then reused.
 
 An artifact directory holds ``model.pt`` (the checkpoint), ``metrics.csv`` (one row per epoch),
 ``config.json`` and ``tb/`` (TensorBoard event files of the same curves). While one trains, the store's
@@ -9,6 +9,7 @@ off (Ctrl-C, a session's end) continues from its last finished epoch when asked 
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import shutil
 from pathlib import Path
@@ -20,8 +21,9 @@ from reskill_bench.reskill.skill_config import SkillConfig
 
 KIND = "skill-model"
 #: bump when the training recipe's output changes for the same (dataset, config)
-#: (2: the decoder leaves the task's velocity features out unless the config's decoder_velocities)
-RECIPE_VERSION = 2
+#: (2: the decoder leaves the task's velocity features out unless the config's decoder_velocities;
+#: 3: the same training, keyed by the dataset's store key instead of its bytes' sha256)
+RECIPE_VERSION = 3
 MODEL_FILE = "model.pt"
 #: the training state of an unfinished build, in the store's partial directory for its key
 RESUME_FILE = "resume.pt"
@@ -41,19 +43,17 @@ def dataset_hash(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
-def artifact_params(model: str, data_hash: str, config: SkillConfig) -> dict[str, Any]:
-    """What a skill-model artifact's key is the hash of."""
-    return {"model": model, "dataset_sha256": data_hash, "config": config.to_dict()}
-
-
-def train_into(out_dir: Path, dataset_path: Path, config: SkillConfig, *, data_hash: str,
-               progress: bool = True, resume_file: Path | None = None) -> dict[str, Any]:
+def train_into(out_dir: Path, dataset_path: Path, config: SkillConfig, *, progress: bool = True,
+               resume_file: Path | None = None) -> dict[str, Any]:
     """Load the dataset, train, and write the artifact's files into ``out_dir``; returns manifest extras.
     ``resume_file`` keeps the training state between epochs (see :func:`train_skill_model`)."""
     from reskill_bench.data import load_dataset, windows_from_dataset
+    from reskill_bench.data.dataset import resolve_dataset_path
     from reskill_bench.reskill.model import save_skill_model
     from reskill_bench.reskill.train import train_skill_model
 
+    data_hash = dataset_hash(dataset_path)
+    dataset_path = resolve_dataset_path(dataset_path)
     ds = load_dataset(dataset_path)
     velocity_dims = _velocity_dims(ds.metadata)
     train, val = windows_from_dataset(ds, horizon=config.horizon, val_fraction=config.val_fraction,
@@ -106,60 +106,75 @@ def _velocity_dims(metadata: dict[str, Any]) -> tuple[int, ...]:
         return ()
 
 
-def find_skill_model(store, dataset_file: Path | None, dataset_key: str | None, config: SkillConfig, *,
-                     model: str = "reskill") -> Path | None:
-    """The stored skill model for ``config`` on a dataset, found without building anything; None if absent.
+def skill_model_spec(dataset, config: SkillConfig, *, model: str = "reskill", progress: bool = False):
+    """The :class:`~reskill_bench.methods.ArtifactSpec` of the skill model trained with ``config`` on the
+    dataset of spec ``dataset``: what ``train-skills`` and every ReSkill trial build, so they share one entry.
 
-    With the dataset file here, its content hash gives the key, exactly as :func:`build_skill_model` computes
-    it. Without it (a fresh machine that imported a shipped skill model), the store's skill models are
-    searched for one trained with ``config`` on the dataset of store key ``dataset_key``, as its manifest's
-    ``dataset_path`` records: the dataset's key fixes everything it is built from, and the model found is the
-    very one the shipped results were trained with, so the dataset need not be rebuilt to use it.
+    Keyed by the dataset's key, not its bytes (a dataset's bytes follow from its key), so a store holding the
+    model is known to without the dataset. Resumable (see :func:`~reskill_bench.reskill.train.train_skill_model`).
     """
-    from reskill_bench.store import canonical_json
+    from reskill_bench.methods import ArtifactSpec
 
-    if dataset_file is not None:
-        key = store.key(KIND, artifact_params(model, dataset_hash(dataset_file), config), RECIPE_VERSION)
-        return store.path(KIND, key) if store.exists(KIND, key) else None
-    if dataset_key is None:
-        return None
-    want = canonical_json({"model": model, "config": config.to_dict()})
-    for key in store.list(KIND):
-        manifest = store.manifest(KIND, key)
-        params = manifest.get("params") or {}
-        if (manifest.get("version") == RECIPE_VERSION and trained_on_dataset_key(manifest) == dataset_key
-                and canonical_json({"model": params.get("model"), "config": params.get("config")}) == want):
-            return store.path(KIND, key)
-    return None
+    def build(out: Path, deps, scratch: Path) -> dict[str, Any]:
+        # The store builds next to the target: ``out``'s parent holds this kind's artifacts.
+        twin = _version2_twin(out.parent, dataset.store_key(), model, config)
+        if twin is not None:
+            return _adopt(twin, out)
+        return train_into(out, Path(deps["dataset"]), config, progress=progress, resume_file=scratch / RESUME_FILE)
 
-
-def trained_on_dataset_key(manifest: dict[str, Any]) -> str | None:
-    """The store key of the dataset a skill model was trained on, read from its manifest's ``dataset_path``
-    (``<store>/dataset/<key>/data.hdf5``); None when that dataset was not a store artifact."""
-    from reskill_bench.data.collect import DATASET_KIND
-
-    path = Path(str(manifest.get("dataset_path") or ""))
-    return path.parent.name if path.parent.parent.name == DATASET_KIND else None
+    return ArtifactSpec(kind=KIND, params={"model": model, "config": config.to_dict()}, deps={"dataset": dataset},
+                        build=build, version=RECIPE_VERSION, resumable=True)
 
 
 def build_skill_model(dataset_path: str | os.PathLike, config: SkillConfig, *, model: str = "reskill",
                       store=None, progress: bool = True) -> tuple[Path, bool]:
-    """The skill-model artifact for (dataset content, config): ``(directory, trained_now)``."""
+    """The skill-model artifact for (the dataset file's parameters, config): ``(directory, trained_now)``."""
+    from reskill_bench.data.collect import dataset_file_spec
     from reskill_bench.data.dataset import resolve_dataset_path
     from reskill_bench.store import ArtifactStore
 
     store = store or ArtifactStore()
     dataset_path = resolve_dataset_path(dataset_path)
-    data_hash = dataset_hash(dataset_path)
-    params = artifact_params(model, data_hash, config)
-    key = store.key(KIND, params, RECIPE_VERSION)
-    if store.exists(KIND, key):
-        return store.path(KIND, key), False
-    # The training state outlives an interrupted build: a rerun continues from the last finished epoch.
-    partial = store.partial_dir(KIND, key)
-    partial.mkdir(parents=True, exist_ok=True)
-    path = store.build(KIND, params, lambda tmp: train_into(tmp, dataset_path, config, data_hash=data_hash,
-                                                             progress=progress, resume_file=partial / RESUME_FILE),
-                       RECIPE_VERSION)
-    shutil.rmtree(partial, ignore_errors=True)
-    return path, True
+    spec = skill_model_spec(dataset_file_spec(dataset_path), config, model=model, progress=progress)
+    if spec.exists(store):
+        return spec.path(store), False
+    return spec.build_in(store, {"dataset": dataset_path}), True
+
+
+# ----------------------------------------------------------------------------------------------------
+# Models of recipe version 2, keyed by their dataset's bytes
+# ----------------------------------------------------------------------------------------------------
+#: the recipe versions whose models are the ones this recipe trains, keyed otherwise (2: by the dataset's sha256)
+SAME_TRAINING_AS = (2,)
+
+
+def _version2_twin(kind_dir: Path, dataset_key: str, model: str, config: SkillConfig) -> Path | None:
+    """A model of version 2 among the store's skill models (``kind_dir``) trained with ``config`` on the
+    dataset of store key ``dataset_key`` (its manifest's ``dataset_path``: ``<store>/dataset/<key>/data.hdf5``),
+    or None."""
+    from reskill_bench.store import MANIFEST, canonical_json
+
+    want = canonical_json({"model": model, "config": config.to_dict()})
+    for manifest_file in sorted(kind_dir.glob(f"*/{MANIFEST}")):
+        try:
+            manifest = json.loads(manifest_file.read_text())
+        except (OSError, ValueError):
+            continue
+        params = manifest.get("params") or {}
+        used = Path(str(manifest.get("dataset_path") or ""))
+        if (manifest.get("version") in SAME_TRAINING_AS and used.parent.name == dataset_key
+                and used.parent.parent.name == "dataset"
+                and canonical_json({"model": params.get("model"), "config": params.get("config")}) == want):
+            return manifest_file.parent
+    return None
+
+
+def _adopt(twin: Path, out: Path) -> dict[str, Any]:
+    """Copy a version-2 model's files into ``out`` (the same training, so the same model); its manifest extras."""
+    from reskill_bench.store import MANIFEST
+
+    manifest = json.loads((twin / MANIFEST).read_text())
+    for name in (MODEL_FILE, "metrics.csv", "config.json"):
+        shutil.copy2(twin / name, out / name)
+    kept = {k: v for k, v in manifest.items() if k not in ("kind", "key", "version", "params", "created", "files")}
+    return {**kept, "adopted_from": f"{KIND}/{twin.name} (version {manifest.get('version')})"}

@@ -92,37 +92,43 @@ def stale_reason(t: Trial, out_dir: Path) -> str:
 
 
 def changed_artifacts(t: Trial, run: RunDir) -> list[str]:
-    """The artifacts a complete trial was trained on whose key differs from what the current code builds.
+    """The artifacts a complete trial was trained on whose key differs from what the current code builds;
+    the recorded key is the path component after the artifact's kind in ``summary.json``'s ``artifacts``.
 
-    Only artifacts whose key follows from their params are compared (see :meth:`ArtifactSpec.store_key`:
-    datasets, BC policies, SPiRL models, PARROT flows; not skill models); the recorded key is the path
-    component after the artifact's kind in ``summary.json``'s ``artifacts``.
+    A summary without ``artifact_versions`` predates skill models keyed by their dataset's key (recipe 2 keyed
+    them by the dataset's bytes, so no key can be compared): its skill model is judged by its dataset, whose
+    key is compared (the recipe 2 model trained with the trial's skill config on that dataset is the model
+    recipe 3 trains, see :data:`~reskill_bench.reskill.build.SAME_TRAINING_AS`).
     """
+    from reskill_bench.reskill.build import KIND as SKILL_MODEL
+
     try:
-        recorded = read_json(run.summary).get("artifacts") or {}
+        summary = read_json(run.summary)
     except (OSError, ValueError):
         return []
+    recorded = summary.get("artifacts") or {}
+    before_versions = "artifact_versions" not in summary
     changed = []
     for name, spec in trial_artifacts(t).items():
-        expected, path = spec.store_key(), recorded.get(name)
-        if expected is None or not isinstance(path, str):
+        path = recorded.get(name)
+        if not isinstance(path, str) or (before_versions and spec.kind == SKILL_MODEL):
             continue
         parts = Path(path).parts  # <store>/<kind>/<key>[/<file>]: the last <kind> with something after it
         at = [i for i, part in enumerate(parts[:-1]) if part == spec.kind]
-        if at and parts[at[-1] + 1] != expected:
+        if at and parts[at[-1] + 1] != spec.store_key():
             changed.append(name)
     return changed
 
 
 def artifact_levels(trials: list[Trial]) -> tuple[list[list[ArtifactSpec]], dict[str, list[str]]]:
     """Every distinct artifact the trials need, grouped so each level depends only on earlier ones,
-    and which trials need each (by identity)."""
+    and which trials need each (by store key)."""
     specs: dict[str, ArtifactSpec] = {}
     depth: dict[str, int] = {}
     users: dict[str, list[str]] = {}
 
     def visit(spec: ArtifactSpec) -> int:
-        ident = spec.identity()
+        ident = spec.store_key()
         if ident not in depth:
             depth[ident] = 1 + max((visit(d) for d in spec.deps.values()), default=-1)
             specs[ident] = spec
@@ -131,7 +137,7 @@ def artifact_levels(trials: list[Trial]) -> tuple[list[list[ArtifactSpec]], dict
     for t in trials:
         for spec in trial_artifacts(t).values():
             visit(spec)
-            users.setdefault(spec.identity(), []).append(str(t.run_path))
+            users.setdefault(spec.store_key(), []).append(str(t.run_path))
     levels: list[list[ArtifactSpec]] = [[] for _ in range(max(depth.values(), default=-1) + 1)]
     for ident, d in depth.items():
         levels[d].append(specs[ident])
@@ -139,14 +145,14 @@ def artifact_levels(trials: list[Trial]) -> tuple[list[list[ArtifactSpec]], dict
 
 
 def needed_artifacts(trials: list[Trial], store) -> set[str]:
-    """Identities of the artifacts that must be built for ``trials``: each missing one a trial uses, and what
+    """Store keys of the artifacts that must be built for ``trials``: each missing one a trial uses, and what
     building it needs that is missing too. A complete artifact's dependencies are not needed (a shipped
     skill model needs no dataset), nor is a record-only entry that nothing to be built depends on."""
     needed: set[str] = set()
-    seen: set[str] = set()  # trials share artifacts: ask the store once each (a probe may hash a dataset)
+    seen: set[str] = set()  # trials share artifacts: ask the store once each
 
     def need(spec: ArtifactSpec) -> None:
-        ident = spec.identity()
+        ident = spec.store_key()
         if ident in seen:
             return
         seen.add(ident)
@@ -189,8 +195,8 @@ def describe(spec: SweepSpec, out_dir: Path, store) -> str:
     for level in levels:
         for a in level:
             mark = "exists" if a.exists(store) else "missing"
-            why = "" if mark == "exists" or a.identity() in needed else " (not built: what needs it exists)"
-            lines.append(f"  [{mark:<7}] {a.kind:<12} {_source(a):<22} needed by {len(users[a.identity()])} "
+            why = "" if mark == "exists" or a.store_key() in needed else " (not built: what needs it exists)"
+            lines.append(f"  [{mark:<7}] {a.kind:<12} {_source(a):<22} needed by {len(users[a.store_key()])} "
                          f"trials{why}")
     return "\n".join(lines)
 
@@ -378,7 +384,7 @@ def _build_artifacts(ray, trials, store, cache: Path, result: SweepResult, log) 
     remote = ray.remote(max_retries=0)(_build_artifact)
     failed: dict[str, str] = {}
     for level in levels:
-        missing = [a for a in level if a.identity() in needed]
+        missing = [a for a in level if a.store_key() in needed]
         if not missing:
             continue
         log(f"building {len(missing)} artifact(s): " + ", ".join(f"{a.kind}({_source(a)})" for a in missing))
@@ -390,7 +396,7 @@ def _build_artifacts(ray, trials, store, cache: Path, result: SweepResult, log) 
             except Exception as exc:  # noqa: BLE001  (a failed build fails its trials, not the sweep)
                 msg = f"artifact {a.kind} failed: {_error_line(exc)}"
                 log(msg)
-                for run_path in users[a.identity()]:
+                for run_path in users[a.store_key()]:
                     failed[run_path] = msg
     return failed
 
