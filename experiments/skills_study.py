@@ -67,7 +67,8 @@ class StudyModel:
 
 
 #: Cheapest first. 8 epochs on 10,000 episodes is the default profile (~11 CPU-minutes); 40 epochs is 5x;
-#: the paper's 200 epochs (25x, ~4.7 h) does not fit one ~2.5 h stretch of work here, 100 epochs (12.5x) does.
+#: the paper's 200 epochs (25x, ~4.7 h here) outlast one ~2.5 h stretch of work: the training resumes from its last
+#: finished epoch (the store keeps its state), so it takes two.
 #: 1e-8 on a summed KL is the released code's beta, 1e-4 on a per-sample KL the paper preset's.
 GRID = [
     StudyModel("b1e-4-e8", 1e-4),
@@ -77,7 +78,7 @@ GRID = [
     StudyModel("b1e-8sum-e40", 1e-8, "sum", epochs=40),
     StudyModel("b1e-4-e40", 1e-4, epochs=40),
     StudyModel("b1e-8sum-e8-n40k", 1e-8, "sum", episodes=40_000),
-    StudyModel("b1e-8sum-e100", 1e-8, "sum", epochs=100),
+    StudyModel("b1e-8sum-e200", 1e-8, "sum", epochs=200),
 ]
 
 
