@@ -180,10 +180,11 @@ def build(trial: ResolvedTrial, store=None, *, require_built: bool = False, what
         from reskill_bench.store import ArtifactStore
 
         store = store or ArtifactStore()
-        absent = [name for name, spec in specs.items() if not spec.exists(store)]
+        absent = [name for name, spec in specs.items() if not spec.record_only and not spec.exists(store)]
         if absent:
             raise UserError(f"{what or 'the trial'} needs artifact(s) {', '.join(absent)} that are not in the "
-                            f"store ({store.root}); `reskill-bench run` with the run's settings builds them")
+                            f"store ({store.root}); `reskill-bench artifacts import` the ones shipped with the "
+                            f"results, or `reskill-bench run` with the run's settings builds them")
     artifacts = resolve_artifacts(specs, store)
     seed_everything(trial.config.seed)
     task = trial.task

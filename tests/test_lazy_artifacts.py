@@ -172,3 +172,29 @@ def test_a_dataset_file_names_its_own_store_entry(tmp_path):
         dataset_file_spec(edited(lambda md: md.pop("params_key")))
     with pytest.raises(UserError, match="its metadata has been changed"):
         dataset_file_spec(edited(lambda md: md.update(seed=7)))
+
+
+def test_loading_a_run_needs_its_model_not_the_dataset_it_only_records(tmp_path):
+    """What `render` and `policy_from_run` do (build with require_built): a store holding the shipped model
+    is enough; one without it is a clear error that names what is missing, and builds nothing."""
+    from types import SimpleNamespace
+
+    from reskill_bench.errors import UserError
+    from reskill_bench.trial import build as build_trial
+
+    calls: list[str] = []
+    specs = _specs(calls)
+    method = SimpleNamespace(build_agent=lambda task, config, seed, artifacts, env_fn: dict(artifacts))
+    trial = SimpleNamespace(artifacts=lambda: specs, config=SimpleNamespace(seed=0, method="toy"), task=None,
+                            method=method, method_config=None)
+    empty = ArtifactStore(tmp_path / "empty")
+    with pytest.raises(UserError, match=r"needs artifact\(s\) model that are not in the store.*artifacts import"):
+        build_trial(trial, empty, require_built=True)
+    assert calls == [] and empty.list("skill-model") == empty.list("dataset") == []
+    shipped = ArtifactStore(tmp_path / "shipped")
+    resolve_artifacts(_specs([]), ArtifactStore(tmp_path / "built"))
+    shipped.import_artifact(ArtifactStore(tmp_path / "built").export_artifact(
+        "skill-model", specs["model"].store_key(), tmp_path / "m.tar.gz"))
+    agent = build_trial(trial, shipped, require_built=True).agent
+    assert agent["model"] == shipped.path("skill-model", specs["model"].store_key()) and calls == []
+    assert not agent["data"].exists()  # recorded where it would be, never built
