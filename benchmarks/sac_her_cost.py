@@ -1,15 +1,15 @@
 """What one ``sac-her`` env step costs, per SAC backend, side by side in one process.
 
     python benchmarks/sac_her_cost.py [--task fetch-push-stock] [--steps 1000000] [--updates 300] [--rounds 3]
-                                      [--backends sb3,sbx] [--cpu 0]
+                                      [--backends sb3,sbx,sbx@4] [--cpu 0]
 
 Off-policy SAC makes one gradient update per env step (``train_freq=1``, ``gradient_steps=1``), so a trial's
 length is its env steps times (env step + action selection + one update of batch 256 through the actor, both
 critics and the target critics). For each backend the script builds ``sac-her``'s model exactly as a trial
 does (goal-dict observations, SB3's ``HerReplayBuffer`` with the method's relabelling settings, the same SAC
 hyperparameters), fills the replay buffer past ``learning_starts``, then alternates, for ``--rounds`` rounds,
-the measurements side by side: ``--updates`` raw env steps on random actions, ``--updates`` single-step
-updates (``model.train(1, batch)``, as the loop calls it: HER sampling included), and ``learn(--updates)``
+the measurements side by side: ``--updates`` raw env steps on random actions, ``--updates`` updates as the
+loop makes them (``model.train(gradient_steps, batch)``: HER sampling included), and ``learn(--updates)``
 (the whole loop: act, step, store, update). It prints the medians in CPU ms per env step (process CPU time:
 steadier than wall time on a shared machine, and it counts every thread a backend starts), each backend's
 loop ratio to SB3's, and the projected single-core hours for ``--steps`` env steps.
@@ -21,12 +21,16 @@ from the trial beside it.
 Backends: ``sb3`` (Stable-Baselines3's torch SAC, what every committed trial ran) and ``sbx`` (SBX, the JAX
 port of SB3 by SB3's maintainer: the same off-policy loop and replay buffers, a jitted update), measured only
 when installed: ``pip install -e ".[sbx]"`` (sbx-rl 0.28.0; with this project's numpy<2 pin pip resolves
-jax/jaxlib 0.7.1). docs/performance.md has the figures this machine gave and why no faster backend ships.
+jax/jaxlib 0.7.1). ``NAME@K`` is that backend updating K times every K env steps (``train_freq=K,
+gradient_steps=K``: the same updates per env step, made K at a time, so a jitted backend pays its per-call
+overhead once per K; the policy then acts K - 1 steps on weights one batch older). docs/performance.md has the
+figures this machine gave and why no faster backend ships.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import statistics
 import sys
@@ -91,10 +95,13 @@ def main() -> None:
     config = get_method("sac-her").make_config({})
     models = {}
     for name in args.backends.split(","):
-        if name not in BUILDERS:
-            sys.exit(f"unknown backend {name!r}: choose from {', '.join(BUILDERS)}")
+        backend, _, every = name.partition("@")
+        if backend not in BUILDERS or not (every == "" or every.isdigit() and int(every) >= 1):
+            sys.exit(f"unknown backend {name!r}: choose from {', '.join(BUILDERS)}, each optionally @K (K >= 1)")
+        k = int(every or 1)
         try:
-            models[name] = BUILDERS[name](task, config, args.seed)
+            models[name] = BUILDERS[backend](task, dataclasses.replace(config, train_freq=k, gradient_steps=k),
+                                             args.seed)
         except ImportError as e:
             print(f"{name}: not installed ({e.name}); pip install -e \".[sbx]\" to measure it", file=sys.stderr)
             continue
@@ -111,9 +118,9 @@ def main() -> None:
             if term or trunc:
                 env.reset()
 
-    def updates(model) -> None:
-        for _ in range(args.updates):
-            model.train(gradient_steps=1, batch_size=config.batch_size)
+    def updates(model) -> None:  # as the loop makes them: gradient_steps at a time
+        for _ in range(args.updates // model.gradient_steps):
+            model.train(gradient_steps=model.gradient_steps, batch_size=config.batch_size)
 
     env_ms: list[float] = []
     upd_ms: dict[str, list[float]] = {k: [] for k in models}
@@ -129,13 +136,13 @@ def main() -> None:
     print(f"sac-her on {args.task}, one core, batch {config.batch_size}, net {config.net_arch}, median of "
           f"{args.rounds} rounds x {args.updates}, CPU ms per env step (load average {load:.2f}):")
     print(f"  env step alone (random actions)   {med(env_ms):7.2f}")
-    ref = med(loop_ms["sb3"]) if "sb3" in models else None
+    ref = med(loop_ms["sb3"]) if "sb3" in models else None  # what every committed trial ran
     for name in models:
         u, lp = med(upd_ms[name]), med(loop_ms[name])
         hours = lp * args.steps / 1e3 / 3600
         ratio = f"   loop speed-up over sb3 {ref / lp:.2f}x" if ref is not None else ""
-        print(f"  {name:4s} update alone {u:7.2f}   whole loop {lp:7.2f} ({1e3 / lp:.0f} env steps/s){ratio}")
-        print(f"       {args.steps} env steps: {hours:.1f} core-hours, {hours / PROCESS_HOURS:.1f}x the "
+        print(f"  {name:6s} update alone {u:7.2f}   whole loop {lp:7.2f} ({1e3 / lp:.0f} env steps/s){ratio}")
+        print(f"         {args.steps} env steps: {hours:.1f} core-hours, {hours / PROCESS_HOURS:.1f}x the "
               f"{PROCESS_HOURS} h one process can count on")
 
 
