@@ -111,7 +111,7 @@ def skill_model_spec(dataset, config: SkillConfig, *, model: str = "reskill", pr
     dataset of spec ``dataset``: what ``train-skills`` and every ReSkill trial build, so they share one entry.
 
     Keyed by the dataset's key, not its bytes (a dataset's bytes follow from its key), so a store holding the
-    model is known to without the dataset. Resumable (see :func:`~reskill_bench.reskill.train.train_skill_model`).
+    model is used without the dataset. Resumable (see :func:`~reskill_bench.reskill.train.train_skill_model`).
     """
     from reskill_bench.methods import ArtifactSpec
 
@@ -152,6 +152,7 @@ def _version2_twin(kind_dir: Path, dataset_key: str, model: str, config: SkillCo
     """A model of version 2 among the store's skill models (``kind_dir``) trained with ``config`` on the
     dataset of store key ``dataset_key`` (its manifest's ``dataset_path``: ``<store>/dataset/<key>/data.hdf5``),
     or None."""
+    from reskill_bench.data.collect import DATASET_KIND
     from reskill_bench.store import MANIFEST, canonical_json
 
     want = canonical_json({"model": model, "config": config.to_dict()})
@@ -163,7 +164,7 @@ def _version2_twin(kind_dir: Path, dataset_key: str, model: str, config: SkillCo
         params = manifest.get("params") or {}
         used = Path(str(manifest.get("dataset_path") or ""))
         if (manifest.get("version") in SAME_TRAINING_AS and used.parent.name == dataset_key
-                and used.parent.parent.name == "dataset"
+                and used.parent.parent.name == DATASET_KIND
                 and canonical_json({"model": params.get("model"), "config": params.get("config")}) == want):
             return manifest_file.parent
     return None
