@@ -1,7 +1,7 @@
 """``bc-finetune``: a flat policy behaviour-cloned on the demonstrations, then fine-tuned with RL.
 
 The "demonstrations without skills" row: the same dataset ReSkill learns its skills from (the task's
-``skills_from`` demonstration task, through :func:`~reskill_bench.data.collect.collect_dataset`) trains a
+``skills_from`` demonstration task, :func:`~reskill_bench.data.collect.demonstration_dataset`) trains a
 flat policy by regression of the demonstrators' actions on the skill state (observation ++ desired goal of
 the demonstration task). That policy is a store artifact (kind ``bc-policy``), shared by every seed and every
 downstream task with the same demonstration task. It then initialises the actor of an SB3 learner, chosen by
