@@ -67,7 +67,7 @@ class StudyModel:
 
 
 #: Cheapest first. 8 epochs on 10,000 episodes is the default profile (~11 CPU-minutes); 40 epochs is 5x;
-#: the paper's 200 epochs (25x, ~4.7 h here) outlast one ~2.5 h stretch of work: the training resumes from its last
+#: the paper's 200 epochs (25x, 5-6 h here) outlast one ~2.5 h stretch of work: the training resumes from its last
 #: finished epoch (the store keeps its state), so it takes two.
 #: 1e-8 on a summed KL is the released code's beta, 1e-4 on a per-sample KL the paper preset's.
 GRID = [

@@ -69,7 +69,7 @@ def train_skill_model(
     With ``resume_file``, the whole training state (weights, optimiser, random generators, rows) is written
     there after every epoch, and a run that finds one continues after its last epoch, first handing the
     restored rows to ``on_epoch``: an interrupted run resumed gives the same model as one never interrupted
-    (a 100-epoch model outlasts one working session). The caller removes the file once the model is kept.
+    (a 200-epoch model outlasts one working session). The caller removes the file once the model is kept.
     """
     if len(train) == 0 or len(val) == 0:
         raise UserError(f"need training and validation windows (got {len(train)} and {len(val)})")
