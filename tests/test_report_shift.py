@@ -150,6 +150,28 @@ def test_plot_is_a_png(reported):
     assert (reported / "plots" / "shift.pdf").read_bytes().startswith(b"%PDF")
 
 
+def test_plot_rows_share_the_levels_where_one_has_no_p(tmp_path):
+    """A level with one arm's runs only has no P: the P row still spans the same levels as the row above."""
+    import shutil
+
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    from reskill_bench.analysis.plots import shift
+    from reskill_bench.analysis.report import compute
+
+    root = make_shift_sweep(tmp_path / "s", methods=("reskill", "reskill-no-residual"))
+    shutil.rmtree(root / "runs" / LEVEL[2] / "reskill-no-residual")
+    rep = compute(root, reps=20)
+    fig = shift(rep, plt)
+    (top, bottom) = fig.axes
+    assert bottom.get_xlim() == pytest.approx(top.get_xlim())
+    assert min(top.get_xlim()) < 0.1 < max(top.get_xlim())
+    plt.close(fig)
+
+
 def test_no_axis_no_shift_files(tmp_path):
     root = make_sweep(tmp_path / "synth")  # the main report's sweep: two plain tasks
     out = tmp_path / "out"

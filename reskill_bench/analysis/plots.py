@@ -261,6 +261,8 @@ def shift(rep: Report, plt):
             ax.set_xticks(xs, labels=[f"{v:g}" for v in xs])
             ax.minorticks_off()
             ax.set_xlabel(param)
+        for ax in column[1:]:  # the same levels line up in both rows, even where a level has no P yet
+            ax.set_xlim(top.get_xlim())
     fig.tight_layout()
     return fig
 
