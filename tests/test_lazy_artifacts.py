@@ -4,6 +4,7 @@ fresh machine needs no dataset), and a record-only entry is built only when some
 from __future__ import annotations
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -69,6 +70,45 @@ def test_the_sweep_builds_only_what_a_missing_artifact_needs(tmp_path, monkeypat
     other = ArtifactStore(tmp_path / "other")  # the model alone, as after importing a shipped one
     other.import_artifact(store.export_artifact("skill-model", specs["model"].store_key(), tmp_path / "m.tar.gz"))
     assert driver.needed_artifacts(["trial"], other) == set()
+
+
+class _InlineRay:
+    """Ray's ``remote``/``get`` as the artifact builds use them, run in this process at submission."""
+
+    def remote(self, **options):
+        class Task:
+            def __init__(self, fn):
+                self.fn = fn
+
+            def options(self, **kw):
+                return self
+
+            def remote(self, *args):
+                return self.fn(*args)
+
+        return Task
+
+    def get(self, ref):
+        return ref
+
+
+def test_the_sweep_builds_a_recorded_dataset_before_the_models_that_need_it(tmp_path, monkeypatch):
+    """Two methods' models from one dataset that each method also records: the dataset's level builds it
+    (its users, built in parallel on Ray, would otherwise each collect it at once and collide)."""
+    events: list[str] = []
+    specs = _specs(events)
+    model = specs["model"]
+    other = ArtifactSpec(kind="bc-policy", params={"epochs": 1}, deps=model.deps, build=model.build)
+    monkeypatch.setattr(driver, "trial_artifacts", lambda t: {"data": specs["data"], "model": model}
+                        if t.run_path == "a" else {"data": specs["data"], "policy": other})
+    monkeypatch.setenv("RESKILL_BENCH_CACHE", str(tmp_path))
+    store = ArtifactStore(tmp_path / "store")
+    result = driver.SweepResult(total=2)
+    trials = [SimpleNamespace(run_path="a"), SimpleNamespace(run_path="b")]
+    failed = driver._build_artifacts(_InlineRay(), trials, store, tmp_path / "store", result, events.append)
+    assert failed == {} and result.artifacts_built == 3
+    assert events == ["building 1 artifact(s): dataset(t)", "data",
+                      "building 2 artifact(s): skill-model(t), bc-policy(t)", "model", "model"]
 
 
 def _stored_skill_model(store, spec: ArtifactSpec, **extras):
@@ -177,7 +217,6 @@ def test_a_dataset_file_names_its_own_store_entry(tmp_path):
 def test_loading_a_run_needs_its_model_not_the_dataset_it_only_records(tmp_path):
     """What `render` and `policy_from_run` do (build with require_built): a store holding the shipped model
     is enough; one without it is a clear error that names what is missing, and builds nothing."""
-    from types import SimpleNamespace
 
     from reskill_bench.errors import UserError
     from reskill_bench.trial import build as build_trial

@@ -30,7 +30,7 @@ import sys
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -131,7 +131,8 @@ def artifact_levels(trials: list[Trial]) -> tuple[list[list[ArtifactSpec]], dict
         ident = spec.store_key()
         if ident not in depth:
             depth[ident] = 1 + max((visit(d) for d in spec.deps.values()), default=-1)
-            specs[ident] = spec
+            # a record-only entry resolves without building: keep the buildable spec, or each user builds it
+            specs[ident] = replace(spec, record_only=False)  # at once (datasets collide on their lock)
         return depth[ident]
 
     for t in trials:
@@ -438,8 +439,7 @@ def _run_trials(ray, sweep: SweepRun, pending: list[Trial], result: SweepResult,
             while queue and len(running) < limit:
                 submit(queue.pop(0))
             status()
-            ready, _ = ray.wait(list(running), num_returns=1)
-            ref = ready[0]
+            ref = ray.wait(list(running), num_returns=1)[0][0]  # (ready, not ready): the first ready
             t = running.pop(ref)
             key = str(t.run_path)
             try:
