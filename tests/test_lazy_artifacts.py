@@ -101,7 +101,7 @@ def test_the_sweep_builds_a_recorded_dataset_before_the_models_that_need_it(tmp_
     other = ArtifactSpec(kind="bc-policy", params={"epochs": 1}, deps=model.deps, build=model.build)
     monkeypatch.setattr(driver, "trial_artifacts", lambda t: {"data": specs["data"], "model": model}
                         if t.run_path == "a" else {"data": specs["data"], "policy": other})
-    monkeypatch.setenv("RESKILL_BENCH_CACHE", str(tmp_path))
+    monkeypatch.setenv("RESKILL_BENCH_CACHE", str(tmp_path))  # the build sets it: restored after the test
     store = ArtifactStore(tmp_path / "store")
     result = driver.SweepResult(total=2)
     trials = [SimpleNamespace(run_path="a"), SimpleNamespace(run_path="b")]
@@ -217,7 +217,6 @@ def test_a_dataset_file_names_its_own_store_entry(tmp_path):
 def test_loading_a_run_needs_its_model_not_the_dataset_it_only_records(tmp_path):
     """What `render` and `policy_from_run` do (build with require_built): a store holding the shipped model
     is enough; one without it is a clear error that names what is missing, and builds nothing."""
-
     from reskill_bench.errors import UserError
     from reskill_bench.trial import build as build_trial
 
