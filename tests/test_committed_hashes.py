@@ -105,7 +105,10 @@ def test_shipped_artifact_is_verified_on_import(archive: Path, tmp_path: Path):
 @pytest.mark.parametrize("archive", ARCHIVES, ids=lambda p: str(p.relative_to(RESULTS)))
 def test_shipped_artifact_is_one_its_committed_runs_would_use_today(archive: Path):
     """An archive whose key no committed trial resolves to would be imported and never used: the sweep
-    resuming those results would build the artifact again instead (and not bit for bit)."""
+    resuming those results would build the artifact again instead (and not bit for bit). An archive shipped
+    ahead of its trials (so a fresh clone resumes them without rebuilding) counts when a trial of the shipped
+    spec of the results' name (``sweeps/cpu-paper.yaml`` for ``results/cpu-paper``) resolves to it."""
+    from reskill_bench.sweep.spec import expand, load_spec, trial_artifacts
     from reskill_bench.trial import config_from_run, resolve
 
     def keys(spec):
@@ -117,5 +120,10 @@ def test_shipped_artifact_is_one_its_committed_runs_would_use_today(archive: Pat
     for config in (archive.parent.parent / "runs").rglob("config.json"):
         if (config.parent / "summary.json").exists() and "superseded" not in config.parts:
             for spec in resolve(config_from_run(json.loads(config.read_text()))).artifacts().values():
+                used.update(keys(spec))
+    shipped = RESULTS.parent / "sweeps" / f"{archive.parent.parent.name}.yaml"
+    if archive.name.removesuffix(".tar.gz") not in used and shipped.exists():
+        for trial in expand(load_spec(shipped)[0]):
+            for spec in trial_artifacts(trial).values():
                 used.update(keys(spec))
     assert archive.name.removesuffix(".tar.gz") in used
