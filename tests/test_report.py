@@ -408,7 +408,7 @@ def test_claims_table_of_the_synthetic_sweep(reported):
 
 
 def test_claim_verdict_rules():
-    from reskill_bench.analysis.claims import improvement_verdict, meaningful_verdict, speedup_verdict
+    from reskill_bench.analysis.claims import at_floor, improvement_verdict, meaningful_verdict, speedup_verdict
 
     E = stats.Estimate
     assert speedup_verdict(E(0.25, 0.2, 0.3)) == "supported"  # 4x, CI inside the paper's range
@@ -424,6 +424,9 @@ def test_claim_verdict_rules():
     assert improvement_verdict(E(0.9, 0.7, 1.0)) == "supported"
     assert improvement_verdict(E(0.3, 0.0, 0.5)) == "not supported"
     assert improvement_verdict(E(0.5, 0.2, 0.8)) == "inconclusive"
+    assert improvement_verdict(E(0.5, 0.5, 0.5), floor=True) == "not measurable"  # both arms at 0 throughout
+    zeros, one = [np.zeros(3), np.zeros(2)], [np.zeros(3), np.array([0.0, 0.05])]
+    assert at_floor(zeros, zeros) and not at_floor(zeros, one) and not at_floor([np.zeros(0)], [])
 
 
 def test_claims_from_runs_with_a_censored_reference_and_the_prior_ablation():
@@ -451,6 +454,21 @@ def test_claims_from_runs_with_a_censored_reference_and_the_prior_ablation():
     assert prior.verdict == "supported" and "on AUC 1.00 [1.00, 1.00]" in prior.measured
     assert not any("residual" in c for c, _ in rows)  # no reskill-no-residual row given
     assert claims(runs, {"spirl": "spirl"}, ["t"], grid) == []  # no ReSkill row: no claims
+
+
+def test_an_ablation_claim_on_a_task_neither_arm_ever_solves_is_not_measured():
+    from reskill_bench.analysis.claims import claims
+    from reskill_bench.analysis.curves import Run
+
+    grid = evaluation_grid(1000, 250)
+    curves = {("a", "reskill"): np.zeros(5), ("a", "reskill-no-residual"): np.zeros(5),
+              ("b", "reskill"): np.array([0.0, 0.2, 0.4, 0.6, 0.8]), ("b", "reskill-no-residual"): np.zeros(5)}
+    runs = [Run(t, label, s, Path(f"runs/{t}/{label}/seed-{s}"), "complete", steps=grid.copy(), success=c,
+                final_success=float(c[-1])) for (t, label), c in curves.items() for s in range(3)]
+    methods = {"reskill": "reskill", "reskill-no-residual": "reskill-no-residual"}
+    rows = {c.task: c for c in claims(runs, methods, ["a", "b"], grid, reps=100)}
+    assert rows["a"].verdict == "not measurable" and rows["a"].measured.endswith("every run of both arms at 0 (a floor)")
+    assert rows["b"].verdict == "supported" and rows["all"].verdict != "not measurable"  # one task off the floor
 
 
 def _speed_claim(reskill_curve: list[float], spirl_curve: list[float]):

@@ -206,6 +206,23 @@ def test_dose_response_counts_only_complete_runs():
     assert row.pair == ("a", "b") and row.verdict == "not measurable"  # found by base method, as the claims
 
 
+def test_a_level_where_both_arms_always_fail_is_not_measured():
+    """Every run of both arms at 0: P is 0.5 by ties alone, a floor that says nothing about the residual;
+    a tie at 1.0 is the ablation doing as well (not supported), and one success ends the floor."""
+    from reskill_bench.analysis.curves import Run
+
+    def level(value, a, b):
+        task = f"b@x={value!r}"
+        return [Run(task, lab, s, Path("r"), "complete", final_success=f)
+                for lab, finals in (("a", a), ("b", b)) for s, f in enumerate(finals)]
+
+    runs = [*level(1.0, [0.0] * 3, [0.0] * 3), *level(2.0, [1.0] * 3, [1.0] * 3), *level(3.0, [0.0] * 3, [0.0, 0.05, 0.0])]
+    axes = [Axis("b", "x", [(f"b@x={v!r}", v) for v in (1.0, 2.0, 3.0)])]
+    rows = dose_response(runs, {"a": "reskill", "b": "reskill-no-residual"}, axes, reps=50)
+    assert [r.improvement.value for r in rows[:2]] == [0.5, 0.5]
+    assert [r.verdict for r in rows] == ["not measurable", "not supported", "not supported"]
+
+
 # -------------------------------------------------------------------------------------------------
 # levels.json
 # -------------------------------------------------------------------------------------------------

@@ -6,8 +6,9 @@ fixed rule on that CI (:func:`speedup_verdict`, :func:`meaningful_verdict`, :fun
 * ``supported``: the CI is on the paper's side of the line the claim draws;
 * ``not supported``: the CI excludes what the paper reports;
 * ``inconclusive``: the CI straddles the line (too few seeds, or too small a difference, to tell);
-* ``not measurable``: the sweep cannot give the figure (a row it lacks, or neither method reached the level
-  within its budget).
+* ``not measurable``: the sweep cannot give the figure (a row it lacks, neither method reached the level
+  within its budget, or every run of both arms of a comparison scored 0: a floor, where P is 0.5 by ties
+  alone and its zero-width CI says nothing about which arm is better).
 
 The claims (Rana et al., CoRL 2022) are: ReSkill reaches a success level 3-5x sooner than SPiRL; over 45 % of
 the skills its flow prior proposes early in training move the object, against under 1 % for skills drawn
@@ -79,10 +80,17 @@ def meaningful_verdict(prior: stats.Estimate | None, isotropic: stats.Estimate |
     return SUPPORTED if prior.lo > above and isotropic.hi < below else INCONCLUSIVE
 
 
-def improvement_verdict(p: stats.Estimate) -> str:
+def at_floor(*arms: Sequence[np.ndarray]) -> bool:
+    """Whether every run of every arm (each a list of per-task score arrays) scored 0 and there is a run."""
+    scores = [x for arm in arms for x in arm if x.size]
+    return bool(scores) and all(not np.any(x) for x in scores)
+
+
+def improvement_verdict(p: stats.Estimate, *, floor: bool = False) -> str:
     """P(ReSkill > ablation). Supported: the CI above 0.5. Not supported: the CI at or below 0.5 (the ablation
-    does at least as well)."""
-    if math.isnan(p.value):
+    does at least as well). Not measurable: no P, or ``floor`` (:func:`at_floor`: neither arm ever succeeded,
+    so the budget tells the arms nothing)."""
+    if math.isnan(p.value) or floor:
         return NOT_MEASURABLE
     if p.lo > 0.5:
         return SUPPORTED
@@ -172,14 +180,17 @@ def claims(runs: Sequence[Run], methods: dict[str, str], tasks: Sequence[str], g
             p = stats.probability_of_improvement_ci(x, y, **kw)
             mine = stats.iqm_ci(x, **kw) if any(v.size for v in x) else None
             theirs = stats.iqm_ci(y, **kw) if any(v.size for v in y) else None
-            verdict = improvement_verdict(p)
+            floor = at_floor(x, y)
+            verdict = improvement_verdict(p, floor=floor)
             measured = f"P(ReSkill > {other}) on {name} {_fmt(p)}; IQM {_fmt(mine)} vs {_fmt(theirs)}"
-            if verdict == INCONCLUSIVE:
+            if floor:
+                measured += "; every run of both arms at 0 (a floor)"
+            elif verdict == INCONCLUSIVE:
                 measured += "; " + to_decide(stats.seeds_to_decide(p, min(v.size for v in (*x, *y))), "task and arm")
             rows.append(Claim(f"ReSkill does better than without its {what}", task, "ReSkill better", measured,
                               verdict))
     return rows
 
 
-__all__ = ["Claim", "PAPER_MEANINGFUL", "PAPER_SPEEDUP", "claims", "improvement_verdict", "meaningful_verdict", "pct",
-           "speedup_verdict", "to_decide"]
+__all__ = ["Claim", "PAPER_MEANINGFUL", "PAPER_SPEEDUP", "at_floor", "claims", "improvement_verdict",
+           "meaningful_verdict", "pct", "speedup_verdict", "to_decide"]

@@ -23,7 +23,7 @@ from typing import Any
 
 from reskill_bench.analysis import stats
 from reskill_bench.analysis.cells import complete_by_cell, drop_nan, per_task
-from reskill_bench.analysis.claims import INCONCLUSIVE, improvement_verdict
+from reskill_bench.analysis.claims import INCONCLUSIVE, at_floor, improvement_verdict
 from reskill_bench.analysis.curves import Run
 from reskill_bench.analysis.roles import Roles, default_roles
 from reskill_bench.errors import UserError
@@ -157,7 +157,7 @@ def dose_response(runs: Sequence[Run], methods: Mapping[str, str], axes: Sequenc
             p = verdict = decide = None
             if pair is not None and all(m in finals for m in pair):
                 p = stats.probability_of_improvement_ci(finals[pair[0]], finals[pair[1]], **kw)
-                verdict = improvement_verdict(p)
+                verdict = improvement_verdict(p, floor=at_floor(finals[pair[0]], finals[pair[1]]))
                 if verdict == INCONCLUSIVE:
                     decide = stats.seeds_to_decide(p, min(n[m] for m in pair))
             rows.append(DoseRow(axis.base, axis.param, task, value,
