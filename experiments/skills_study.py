@@ -20,6 +20,7 @@ an RL check reuses it (``sweep`` with ``skills.beta`` etc. and the artifact prof
 
     python experiments/skills_study.py                  # train and measure what is missing, then report
     python experiments/skills_study.py --only b1e-1-e8  # one model
+    python experiments/skills_study.py --threads 2      # train on two cores (the same store entry: it resumes)
     python experiments/skills_study.py --report         # the table and plot from the committed rows only
 
 Rows are ``results/skills-study/models/<label>.json``; a label whose row exists is not measured again.
@@ -127,6 +128,7 @@ def measure(m: StudyModel) -> dict:
 
     start = time.time()
     path, dataset = built(m)
+    torch.set_num_threads(1)  # measuring decodes one state at a time: more threads only cost
     model = load_skill_model(path / MODEL_FILE)
     with open(path / "metrics.csv") as fh:
         epochs = list(csv.DictReader(fh))
@@ -236,13 +238,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", nargs="+", metavar="LABEL", help="measure only these models of the grid")
     ap.add_argument("--report", action="store_true", help="write the table and plot from the rows; train nothing")
     ap.add_argument("--no-plots", action="store_true")
+    ap.add_argument("--threads", type=int, default=1, metavar="N",
+                    help="torch threads while a model trains (default 1, one core; measuring always uses one)")
     args = ap.parse_args(argv)
     labels = [m.label for m in GRID]
     unknown = sorted(set(args.only or ()) - set(labels))
     if unknown:
         print(f"error: unknown model label(s) {', '.join(unknown)} (the grid: {', '.join(labels)})", file=sys.stderr)
         return 2
-    torch.set_num_threads(1)
+    if args.threads < 1:
+        print(f"error: --threads must be at least 1, not {args.threads}", file=sys.stderr)
+        return 2
+    torch.set_num_threads(args.threads)
     if not args.report:
         for m in GRID:
             target = args.out / "models" / f"{m.label}.json"

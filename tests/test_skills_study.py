@@ -70,6 +70,8 @@ def test_study_trains_measures_resumes_and_reports(tmp_path, monkeypatch, capsys
     assert (out / "table.md").read_text() == table
     assert study.main(["--out", str(out), "--only", "nope"]) == 2
     assert "unknown model label(s) nope" in capsys.readouterr().err
+    assert study.main(["--out", str(out), "--threads", "0"]) == 2
+    assert "--threads must be at least 1, not 0" in capsys.readouterr().err
 
 
 def test_committed_table_regenerates_from_the_committed_rows(tmp_path):
