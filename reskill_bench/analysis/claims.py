@@ -81,9 +81,8 @@ def meaningful_verdict(prior: stats.Estimate | None, isotropic: stats.Estimate |
 
 
 def at_floor(*arms: Sequence[np.ndarray]) -> bool:
-    """Whether every run of every arm (each a list of per-task score arrays) scored 0 and there is a run."""
-    scores = [x for arm in arms for x in arm if x.size]
-    return bool(scores) and all(not np.any(x) for x in scores)
+    """Whether every arm (each a list of per-task score arrays) has a run and every run scored 0."""
+    return all(any(x.size for x in arm) and not any(np.any(x) for x in arm) for arm in arms) and bool(arms)
 
 
 def improvement_verdict(p: stats.Estimate, *, floor: bool = False) -> str:
